@@ -309,9 +309,13 @@ impl Gen {
         pool.choose(&mut self.rng).copied().unwrap_or("Page")
     }
 
-    /// A detail template page (what every item of a list opens).
+    /// A detail template page (what every item of a list opens). Each list has its own
+    /// template with its own layout root (named after its id, `home_feed_detail`), as each feature of a real app
+    /// inflates its own layout: the items of one list share it (one functional screen),
+    /// while the details of two lists are different screens in the dump too.
     fn detail(&mut self, path: &str, activity: &str, noun: &str) -> String {
         let id = self.uid(&format!("{path}.detail"));
+        let container = slug(&id);
         let share = self.share.clone();
         let sections = vec![
             Section::Toolbar {
@@ -353,7 +357,7 @@ impl Gen {
             activity,
             &title,
             ScreenKind::Full,
-            "detail_container",
+            &container,
             sections,
         )
     }
