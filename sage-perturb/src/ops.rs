@@ -344,8 +344,11 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
     /// - T4 irrelevant insertion: 1..=`max_inserted` steps of transitions outside the
     ///   prior (distractions first: ads, overlays, dialogs) inserted; the original steps
     ///   trusted; PARTIAL.
-    /// - T5 other goal: a donor prior with another endpoint and another goal, the closest
-    ///   one (longest shared prefix) with probability `hardness`; nothing trusted; IGNORE.
+    /// - T5 other goal: a donor prior with another endpoint and another goal that leads
+    ///   elsewhere (its path leaves the original one, neither is a prefix of the other,
+    ///   and neither passes through the other's endpoint: a truncated or extended copy of
+    ///   the original would be a correct prior, not a misleading one), the closest one
+    ///   (longest shared prefix) with probability `hardness`; nothing trusted; IGNORE.
     ///
     /// # Complexity
     /// O(prior length + donors scanned); T5 with no close donor may scan the pool once.
@@ -658,7 +661,10 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
         let end = prior.endpoint();
         let valid = |q: u32| {
             let q = &self.priors[q as usize];
-            q.endpoint() != end && q.goal != prior.goal && !q.steps.is_empty()
+            q.endpoint() != end
+                && q.goal != prior.goal
+                && !q.steps.is_empty()
+                && leads_elsewhere(prior, q)
         };
         let mut chosen: Option<u32> = None;
         if rng.random_bool(self.config.hardness) {
@@ -779,4 +785,17 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
             .edge_endpoints(EdgeIndex::new(edge as usize))
             .is_some_and(|(a, b)| a.index() as u32 == from.0 && b.index() as u32 == to.0)
     }
+}
+
+/// Whether following `donor` leads away from `prior`'s goal: their edge sequences
+/// diverge (neither is a prefix of the other) and neither path visits the other's
+/// endpoint. An ancestor path (a prefix of the original) or a descendant one (the
+/// original plus more steps) is right for every step it shares with the original, so
+/// T5 must not draw it: its IGNORE label would be false.
+fn leads_elsewhere(prior: &Prior, donor: &Prior) -> bool {
+    let diverge = prior.edges().zip(donor.edges()).any(|(a, b)| a != b);
+    let (Some(end), Some(donor_end)) = (prior.endpoint(), donor.endpoint()) else {
+        return false;
+    };
+    diverge && !prior.path.contains(&donor_end) && !donor.path.contains(&end)
 }

@@ -119,6 +119,20 @@ fn check(perturber: &Perturber<'_>, src: &Prior, r: &PerturbedPrior) {
         DriftOperator::OtherGoal => {
             assert_ne!(out.endpoint(), src.endpoint(), "another endpoint");
             assert_ne!(out.goal, src.goal, "another goal");
+            let shared = src_edges
+                .iter()
+                .zip(&out_edges)
+                .take_while(|(a, b)| a == b)
+                .count();
+            assert!(
+                shared < src_edges.len().min(out_edges.len()),
+                "the donor leaves the original path (neither is a prefix of the other)"
+            );
+            let (end, donor_end) = (src.endpoint().unwrap(), out.endpoint().unwrap());
+            assert!(
+                !src.path.contains(&donor_end) && !out.path.contains(&end),
+                "neither path visits the other's endpoint"
+            );
             assert!(r.trusted.is_empty());
             assert_eq!(r.label, Reliability::Ignore);
         }
