@@ -1,4 +1,5 @@
-//! sage-graph benchmarks: XML -> control paths for a 300-node dump, and the dedup index
+//! sage-graph benchmarks: XML -> control paths for a 300-node dump (full parser and the
+//! fast scanner of `sage graph dedup`), and the dedup index
 //! insert at 1e5 screens. Real dumps from `../shared/fixtures/dumps` are used when present,
 //! else the project's `sage-graph/testdata/dumps`.
 //!
@@ -12,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sage_graph::corpus::{VariantSource, grow_to};
-use sage_graph::{ControlPathSet, DEFAULT_TAU_XML, DedupIndex, Screen, ScreenId};
+use sage_graph::{ControlPathSet, DEFAULT_TAU_XML, DedupIndex, PathScanner, Screen, ScreenId};
 
 fn dump_dir() -> PathBuf {
     let real = PathBuf::from(concat!(
@@ -72,6 +73,33 @@ fn bench_parse(c: &mut Criterion) {
             b.iter(|| {
                 let screen = Screen::parse(black_box(&xml), "bench").unwrap_or_default();
                 black_box(screen.control_paths())
+            });
+        },
+    );
+    // The scanner `sage graph dedup` uses: bytes -> (package, P(s)), buffers reused.
+    let bytes = xml.as_bytes();
+    let mut scanner = PathScanner::new();
+    assert_eq!(
+        scanner.scan(bytes, "bench").ok().map(|r| r.1),
+        Some(s.control_paths()),
+        "the fast scan must agree with the full parser"
+    );
+    g.bench_function(
+        format!("fast_scan_control_paths_{}_nodes", s.nodes.len()),
+        |b| {
+            b.iter(|| black_box(scanner.scan(black_box(bytes), "bench").ok()));
+        },
+    );
+    // The same on this thread's CPU clock: what one core does, whatever the load.
+    g.bench_function(
+        format!("fast_scan_control_paths_{}_nodes_cpu_time", s.nodes.len()),
+        |b| {
+            b.iter_custom(|iters| {
+                let t = cpu_time::ThreadTime::now();
+                for _ in 0..iters {
+                    black_box(scanner.scan(black_box(bytes), "bench").ok());
+                }
+                t.elapsed()
             });
         },
     );

@@ -1,304 +1,677 @@
-//! XML text -> (package, P(s)) without building a [`Screen`]: a single forward scan that
-//! hashes each control path as its tag opens. It accepts only plainly well-formed dumps
-//! (the usual case); on anything unusual it hands the text to [`Screen::parse`], so
-//! results and error messages are always those of the full parser.
+//! XML bytes -> (package, P(s)) without building a [`Screen`]: one forward scan that
+//! jumps between `<`, quotes and `&` with `memchr`, reads only the `class`,
+//! `resource-id`, `package` and `bounds` attributes and hashes each control path as its
+//! tag opens.
+//!
+//! The scanner accepts only a plain, conservative subset of XML (the shape every
+//! uiautomator and Appium dump has); on anything else (comments, CDATA, a DTD, processing
+//! instructions other than the XML declaration, entities in the three key attributes,
+//! unusual names or spacing, non-UTF-8 key values, anything near a limit) it hands the
+//! text to [`Screen::parse`], so answers and error messages are always those of the full
+//! parser.
+
+use memchr::{memchr, memchr2, memchr3, memmem};
 
 use crate::error::Result;
-use crate::path::{ControlPathId, ControlPathSet, push_segment};
+use crate::path::{ControlPathId, ControlPathSet};
 use crate::screen::{Bounds, ParseLimits, Screen};
 
 /// The package (as [`Screen::package`]) and control-path set P(s) of a dump, the same as
 /// `Screen::parse(text, origin)` followed by `package()` and `control_paths()`, several
-/// times faster.
+/// times faster. For many files, keep one [`PathScanner`] per thread instead.
 ///
 /// # Complexity
 /// O(input length + total path length).
 pub fn package_and_paths(text: &str, origin: &str) -> Result<(String, ControlPathSet)> {
-    if let Some(r) = scan(text, &ParseLimits::default()) {
-        return Ok(r);
-    }
-    let s = Screen::parse(text, origin)?;
-    Ok((s.package().to_string(), s.control_paths()))
+    PathScanner::new().scan(text.as_bytes(), origin)
 }
 
-/// A key attribute value as text; `None` when it has entities (they need decoding: the
-/// full parser handles those documents) or is not UTF-8.
-fn plain(v: Option<&[u8]>) -> Option<&str> {
-    match v {
-        Some(v) if v.contains(&b'&') => None,
-        Some(v) => std::str::from_utf8(v).ok(),
-        None => Some(""),
-    }
+/// The reusable state of the fast scan: its buffers survive from one dump to the next, so
+/// scanning many files allocates only the results.
+///
+/// ```
+/// let mut scanner = sage_graph::PathScanner::new();
+/// let xml = br#"<hierarchy><node class="A" package="p"><node class="B"/></node></hierarchy>"#;
+/// let (package, paths) = scanner.scan(xml, "<memory>").unwrap();
+/// assert_eq!((package.as_str(), paths.len()), ("p", 2));
+/// ```
+#[derive(Debug, Default)]
+pub struct PathScanner {
+    /// Open elements: (tag name start, tag name end, canonical length for the children).
+    stack: Vec<(u32, u32, u32)>,
+    /// The canonical path of the current node.
+    canonical: Vec<u8>,
+    ids: Vec<ControlPathId>,
+    /// Attribute names outside [`KNOWN`] on the current element, for the duplicate check.
+    other_names: Vec<(u32, u32)>,
 }
 
-/// Whether an attribute value or text run uses only entities the full parser accepts.
-fn entities_ok(v: &[u8]) -> bool {
-    let mut i = 0;
-    while let Some(off) = v[i..].iter().position(|b| *b == b'&') {
-        let start = i + off + 1;
-        let Some(len) = v[start..].iter().position(|b| *b == b';') else {
-            return false;
-        };
-        let ent = &v[start..start + len];
-        let ok = match ent {
-            b"amp" | b"lt" | b"gt" | b"quot" | b"apos" => true,
-            [b'#', b'x', hex @ ..] => {
-                !hex.is_empty()
-                    && std::str::from_utf8(hex)
-                        .ok()
-                        .and_then(|h| u32::from_str_radix(h, 16).ok())
-                        .and_then(char::from_u32)
-                        .is_some_and(|c| c != '\0')
-            }
-            [b'#', dec @ ..] => {
-                !dec.is_empty()
-                    && std::str::from_utf8(dec)
-                        .ok()
-                        .and_then(|d| d.parse::<u32>().ok())
-                        .and_then(char::from_u32)
-                        .is_some_and(|c| c != '\0')
-            }
-            _ => false,
-        };
-        if !ok {
-            return false;
+impl PathScanner {
+    /// A scanner with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The package and P(s) of one dump given as bytes (not necessarily UTF-8: like
+    /// [`Screen::parse_file`], bytes that are not UTF-8 read as U+FFFD). `origin` names
+    /// the input in errors.
+    ///
+    /// # Complexity
+    /// O(input length + total path length).
+    pub fn scan(&mut self, bytes: &[u8], origin: &str) -> Result<(String, ControlPathSet)> {
+        if let Some(r) = self.fast(bytes, &ParseLimits::default()) {
+            return Ok(r);
         }
-        i = start + len + 1;
+        let text = String::from_utf8_lossy(bytes);
+        let s = Screen::parse(&text, origin)?;
+        Ok((s.package().to_string(), s.control_paths()))
+    }
+
+    /// The fast path; `None` means "let the full parser decide".
+    fn fast(&mut self, text: &[u8], limits: &ParseLimits) -> Option<(String, ControlPathSet)> {
+        if text.len() > limits.max_bytes || text.len() >= u32::MAX as usize {
+            return None;
+        }
+        let start = memchr(b'<', text)?;
+        // The full parser skips everything before the first `<` (a BOM, whitespace), but
+        // reports a failed dump ("ERROR: could not get idle state") found there.
+        if memmem::find(&text[..start], b"ERROR").is_some() {
+            return None;
+        }
+        let end = memmem::rfind(text, b"</hierarchy>")? + b"</hierarchy>".len();
+        if end <= start {
+            return None;
+        }
+        let b = &text[start..end];
+        if has_non_xml_char(b) {
+            return None;
+        }
+        self.stack.clear();
+        self.canonical.clear();
+        self.ids.clear();
+        let mut packages: Vec<(&[u8], usize)> = Vec::new();
+        let mut i = 0usize;
+        let mut seen_root = false;
+        if b.starts_with(b"<?") {
+            i = xml_declaration_len(b)?;
+        }
+        while i < b.len() {
+            let Some(off) = memchr(b'<', &b[i..]) else {
+                break;
+            };
+            let lt = i + off;
+            if lt > i {
+                let txt = &b[i..lt];
+                if self.stack.is_empty() {
+                    // Outside the root element only whitespace may appear.
+                    if !txt.iter().all(u8::is_ascii_whitespace) {
+                        return None;
+                    }
+                } else if !text_ok(txt) {
+                    return None;
+                }
+            }
+            if seen_root && self.stack.is_empty() {
+                return None; // a second root element, or markup after the root
+            }
+            match b.get(lt + 1) {
+                Some(b'/') => {
+                    let ne = name_end(b, lt + 2)?;
+                    let mut j = ne;
+                    while j < b.len() && b[j].is_ascii_whitespace() {
+                        j += 1;
+                    }
+                    if b.get(j) != Some(&b'>') {
+                        return None;
+                    }
+                    let (os, oe, _) = self.stack.pop()?;
+                    if b[os as usize..oe as usize] != b[lt + 2..ne] {
+                        return None;
+                    }
+                    i = j + 1;
+                    continue;
+                }
+                Some(b'!' | b'?') | None => return None,
+                Some(_) => {}
+            }
+            // A start tag: name, then attributes up to `>` or `/>`.
+            let ns = lt + 1;
+            let ne = name_end(b, ns)?;
+            let (mut class_v, mut rid_v, mut package_v, mut bounds_v) = (None, None, None, None);
+            let (mut amp_class, mut amp_rid, mut amp_package) = (false, false, false);
+            let mut guess = 0usize;
+            let mut seen: u64 = 0;
+            let mut count = 0usize;
+            self.other_names.clear();
+            let mut j = ne;
+            let self_closing;
+            loop {
+                let before = j;
+                while j < b.len() && b[j].is_ascii_whitespace() {
+                    j += 1;
+                }
+                match b.get(j) {
+                    Some(b'>') => {
+                        self_closing = false;
+                        j += 1;
+                        break;
+                    }
+                    Some(b'/') if b.get(j + 1) == Some(&b'>') => {
+                        self_closing = true;
+                        j += 2;
+                        break;
+                    }
+                    Some(_) if j > before => {}
+                    // Attributes must be separated by whitespace.
+                    _ => return None,
+                }
+                let an = j;
+                // Usually the name uiautomator writes next: a comparison, not a scan.
+                let expected = KNOWN.get(guess).copied().unwrap_or(b"");
+                let (ae, k) = if !expected.is_empty()
+                    && b[an..].starts_with(expected)
+                    && b.get(an + expected.len()) == Some(&b'=')
+                {
+                    (an + expected.len(), Some(guess))
+                } else {
+                    let ae = name_end(b, an)?;
+                    (ae, KNOWN.iter().position(|k| *k == &b[an..ae]))
+                };
+                if b.get(ae) != Some(&b'=') {
+                    return None;
+                }
+                let q = *b.get(ae + 1)?;
+                if q != b'"' && q != b'\'' {
+                    return None;
+                }
+                let vs = ae + 2;
+                let (ve, has_amp) = value_end(b, vs, q)?;
+                count += 1;
+                if count > limits.max_attributes {
+                    return None;
+                }
+                let name = &b[an..ae];
+                if let Some(k) = k {
+                    if seen & (1 << k) != 0 {
+                        return None; // duplicate attribute: the full parser rejects it
+                    }
+                    seen |= 1 << k;
+                    guess = k + 1;
+                    let v = &b[vs..ve];
+                    match k {
+                        CLASS => (class_v, amp_class) = (Some(v), has_amp),
+                        RESOURCE_ID => (rid_v, amp_rid) = (Some(v), has_amp),
+                        PACKAGE => (package_v, amp_package) = (Some(v), has_amp),
+                        BOUNDS => bounds_v = Some(v),
+                        _ => {}
+                    }
+                } else {
+                    if self
+                        .other_names
+                        .iter()
+                        .any(|&(s, e)| b[s as usize..e as usize] == *name)
+                    {
+                        return None;
+                    }
+                    self.other_names.push((an as u32, ae as u32));
+                }
+                j = ve + 1;
+            }
+            i = j;
+            let tag = &b[ns..ne];
+            if !seen_root {
+                if tag != b"hierarchy" || self_closing {
+                    return None;
+                }
+                seen_root = true;
+                self.stack.push((ns as u32, ne as u32, 0));
+                continue;
+            }
+            // Values with entities need decoding, and XML turns tabs and line breaks in
+            // values into spaces: leave those documents to the full parser.
+            if amp_class || amp_rid || amp_package {
+                return None;
+            }
+            let unnormalised = |v: Option<&[u8]>| {
+                v.is_some_and(|v| v.iter().any(|c| matches!(c, b'\t' | b'\n' | b'\r')))
+            };
+            if unnormalised(class_v) || unnormalised(rid_v) || unnormalised(package_v) {
+                return None;
+            }
+            if let Some(bv) = bounds_v {
+                if !plain_bounds(bv) {
+                    Bounds::parse(std::str::from_utf8(bv).ok()?)?;
+                }
+            }
+            let class = match class_v {
+                Some(c) if !c.is_empty() => c,
+                // Appium page source: the tag is the class name.
+                _ if tag != b"node" => tag,
+                _ => b"",
+            };
+            let rid = rid_v.unwrap_or(b"");
+            // The id is defined on UTF-8 text; anything else goes to the full parser.
+            if !class.is_ascii() && std::str::from_utf8(class).is_err()
+                || !rid.is_ascii() && std::str::from_utf8(rid).is_err()
+            {
+                return None;
+            }
+            let parent_len = self.stack.last().map_or(0, |s| s.2) as usize;
+            self.canonical.truncate(parent_len);
+            if !self.canonical.is_empty() {
+                self.canonical.push(b'/');
+            }
+            self.canonical.extend_from_slice(class);
+            self.canonical.push(b'#');
+            self.canonical.extend_from_slice(rid);
+            self.ids
+                .push(ControlPathId(xxhash_rust::xxh3::xxh3_64(&self.canonical)));
+            if self.ids.len() > limits.max_nodes as usize {
+                return None;
+            }
+            if let Some(p) = package_v.filter(|p| !p.is_empty()) {
+                if let Some(c) = packages.iter_mut().rev().find(|(q, _)| *q == p) {
+                    c.1 += 1;
+                } else {
+                    // Compared as bytes here, as text by the full parser.
+                    std::str::from_utf8(p).ok()?;
+                    packages.push((p, 1));
+                }
+            }
+            // Near the depth limit, let the full parser decide (and explain).
+            if self.stack.len() + 2 > limits.max_depth as usize {
+                return None;
+            }
+            if !self_closing {
+                self.stack
+                    .push((ns as u32, ne as u32, self.canonical.len() as u32));
+            }
+        }
+        if !seen_root || !self.stack.is_empty() {
+            return None;
+        }
+        // The most frequent package, ties to the first seen (as `Screen::package`).
+        let mut best: Option<(&[u8], usize)> = None;
+        for (p, c) in packages {
+            if best.is_none_or(|(_, bc)| c > bc) {
+                best = Some((p, c));
+            }
+        }
+        let package = match best {
+            Some((p, _)) => std::str::from_utf8(p).ok()?.to_string(),
+            None => String::new(),
+        };
+        Some((package, ControlPathSet::from_ids(self.ids.clone())))
+    }
+}
+
+/// Attribute names a dump usually has, in uiautomator's order, for an allocation-free
+/// duplicate check (a bit each) and a cheap lookup (the next name is tried first).
+const KNOWN: [&[u8]; 32] = [
+    b"index",
+    b"text",
+    b"resource-id",
+    b"class",
+    b"package",
+    b"content-desc",
+    b"checkable",
+    b"checked",
+    b"clickable",
+    b"enabled",
+    b"focusable",
+    b"focused",
+    b"scrollable",
+    b"long-clickable",
+    b"password",
+    b"selected",
+    b"bounds",
+    b"visible-to-user",
+    b"drawing-order",
+    b"hint",
+    b"NAF",
+    b"displayed",
+    b"rotation",
+    b"window-id",
+    b"text-entry-key",
+    b"showing-hint",
+    b"screen-reader-focusable",
+    b"live-region",
+    b"heading",
+    b"dismissable",
+    b"context-clickable",
+    b"content-invalid",
+];
+/// Positions in [`KNOWN`] of the attributes the scan reads.
+const RESOURCE_ID: usize = 2;
+const CLASS: usize = 3;
+const PACKAGE: usize = 4;
+const BOUNDS: usize = 16;
+
+/// The end of the plain name starting at `s` (`[A-Za-z_][A-Za-z0-9._-]*`); `None` when
+/// there is none. Names with `:` (namespaces) or non-ASCII letters are not plain.
+fn name_end(b: &[u8], s: usize) -> Option<usize> {
+    let first = *b.get(s)?;
+    if !(first.is_ascii_alphabetic() || first == b'_') {
+        return None;
+    }
+    let mut j = s + 1;
+    while j < b.len() && (b[j].is_ascii_alphanumeric() || matches!(b[j], b'.' | b'_' | b'-')) {
+        j += 1;
+    }
+    match b.get(j) {
+        Some(b':') | None => None,
+        Some(c) if !c.is_ascii() => None,
+        Some(_) => Some(j),
+    }
+}
+
+/// The position of the quote `q` closing the value starting at `vs`, and whether the
+/// value has entity references; `None` when the value has `<`, a bad entity or no end.
+fn value_end(b: &[u8], vs: usize, q: u8) -> Option<(usize, bool)> {
+    let mut k = vs;
+    let mut amp = false;
+    loop {
+        let at = k + memchr3(q, b'<', b'&', &b[k..])?;
+        match b[at] {
+            b'<' => return None,
+            b'&' => {
+                amp = true;
+                k = at + entity_len(&b[at..])?;
+            }
+            _ => return Some((at, amp)),
+        }
+    }
+}
+
+/// The length of the entity reference at the start of `v` (which starts with `&`), when
+/// it is one the full parser accepts: the five named ones or a character reference to an
+/// XML character.
+fn entity_len(v: &[u8]) -> Option<usize> {
+    let semi = memchr(b';', &v[1..v.len().min(16)])? + 1;
+    let ent = &v[1..semi];
+    let ok = match ent {
+        b"amp" | b"lt" | b"gt" | b"quot" | b"apos" => true,
+        [b'#', b'x', hex @ ..] => {
+            !hex.is_empty() && hex.iter().all(u8::is_ascii_hexdigit) && {
+                u32::from_str_radix(std::str::from_utf8(hex).ok()?, 16)
+                    .ok()
+                    .is_some_and(is_xml_char)
+            }
+        }
+        [b'#', dec @ ..] => {
+            !dec.is_empty() && dec.iter().all(u8::is_ascii_digit) && {
+                std::str::from_utf8(dec)
+                    .ok()?
+                    .parse::<u32>()
+                    .ok()
+                    .is_some_and(is_xml_char)
+            }
+        }
+        _ => false,
+    };
+    ok.then_some(semi + 1)
+}
+
+/// XML 1.0 `Char`: tab, newline, carriage return and U+0020.. minus surrogates, U+FFFE
+/// and U+FFFF.
+fn is_xml_char(c: u32) -> bool {
+    matches!(c, 0x9 | 0xA | 0xD | 0x20..=0xD7FF | 0xE000..=0xFFFD | 0x10000..=0x10_FFFF)
+}
+
+/// Whether character data between tags is plain: entities the full parser accepts and no
+/// `]]>`.
+fn text_ok(t: &[u8]) -> bool {
+    let mut k = 0;
+    while let Some(off) = memchr2(b'&', b']', &t[k..]) {
+        let at = k + off;
+        if t[at] == b']' {
+            if t[at..].starts_with(b"]]>") {
+                return false;
+            }
+            k = at + 1;
+        } else {
+            match entity_len(&t[at..]) {
+                Some(n) => k = at + n,
+                None => return false,
+            }
+        }
     }
     true
 }
 
-/// The fast path; `None` means "let the full parser decide".
-fn scan(text: &str, limits: &ParseLimits) -> Option<(String, ControlPathSet)> {
-    if text.len() > limits.max_bytes {
-        return None;
+/// Whether `b` holds a character XML forbids even in text: a control character other than
+/// tab, newline and carriage return, or U+FFFE / U+FFFF. (Bytes that are not UTF-8 become
+/// U+FFFD in the full parser, which XML allows.)
+fn has_non_xml_char(b: &[u8]) -> bool {
+    // Branch-free per chunk so that the compiler vectorises the scan.
+    for chunk in b.chunks(64) {
+        let mut bad = false;
+        for &c in chunk {
+            bad |= c < 0x20 && c != b'\t' && c != b'\n' && c != b'\r';
+        }
+        if bad {
+            return true;
+        }
     }
-    let trimmed = text.trim_start_matches('\u{feff}').trim();
-    let start = trimmed.find('<')?;
-    if trimmed[..start].contains("ERROR") {
-        return None;
-    }
-    let body = match trimmed.rfind("</hierarchy>") {
-        Some(end) => &trimmed[start..end + "</hierarchy>".len()],
-        None => return None,
-    };
-    let b = body.as_bytes();
-    let mut i = 0usize;
-    // Open elements: (tag name, canonical length for its children).
-    let mut stack: Vec<(&[u8], usize)> = Vec::with_capacity(64);
-    let mut buf = String::with_capacity(1024);
-    let mut ids: Vec<ControlPathId> = Vec::with_capacity(512);
-    let mut packages: Vec<(&str, usize)> = Vec::new();
-    let mut seen_root = false;
-    let mut closed_root = false;
-    while i < b.len() {
-        let Some(off) = b[i..].iter().position(|c| *c == b'<') else {
-            if !entities_ok(&b[i..]) {
-                return None;
+    memmem::find_iter(b, b"\xEF\xBF").any(|at| matches!(b.get(at + 2), Some(0xBE | 0xBF)))
+}
+
+/// Whether `v` is `[l,t][r,b]` with plain decimal integers of at most 9 digits (so
+/// [`Bounds::parse`] accepts it); other forms are checked by `Bounds::parse` itself.
+fn plain_bounds(v: &[u8]) -> bool {
+    let mut k = 0;
+    for part in *b"[n,n][n,n]" {
+        if part == b'n' {
+            if v.get(k) == Some(&b'-') {
+                k += 1;
             }
-            break;
-        };
-        let lt = i + off;
-        // Text between tags: only whitespace outside the root, valid entities inside.
-        let txt = &b[i..lt];
-        if (stack.is_empty() && !txt.iter().all(u8::is_ascii_whitespace))
-            || !entities_ok(txt)
-            || txt.windows(3).any(|w| w == b"]]>")
-        {
-            return None;
-        }
-        if closed_root && lt < b.len() {
-            return None;
-        }
-        let rest = &b[lt..];
-        if rest.starts_with(b"<?") {
-            let end = rest.windows(2).position(|w| w == b"?>")?;
-            if seen_root {
-                return None;
+            let d = v[k.min(v.len())..]
+                .iter()
+                .take_while(|c| c.is_ascii_digit())
+                .count();
+            if d == 0 || d > 9 {
+                return false;
             }
-            i = lt + end + 2;
-            continue;
-        }
-        if rest.starts_with(b"<!--") {
-            let end = rest.windows(3).position(|w| w == b"-->")?;
-            i = lt + end + 3;
-            continue;
-        }
-        if rest.starts_with(b"<!") {
-            return None; // DTD, CDATA: the full parser's business
-        }
-        if rest.starts_with(b"</") {
-            let gt = rest.iter().position(|c| *c == b'>')?;
-            let name = rest[2..gt].trim_ascii();
-            let (open, _) = stack.pop()?;
-            if open != name {
-                return None;
-            }
-            if stack.is_empty() {
-                closed_root = true;
-            }
-            i = lt + gt + 1;
-            continue;
-        }
-        // A start tag: name, then attributes up to `>` or `/>`.
-        let mut j = 1;
-        while j < rest.len() && !rest[j].is_ascii_whitespace() && rest[j] != b'>' && rest[j] != b'/'
-        {
-            j += 1;
-        }
-        let name = &rest[1..j];
-        if name.is_empty() || name.contains(&b':') || !name[0].is_ascii_alphabetic() {
-            return None;
-        }
-        let (mut class, mut rid, mut package, mut bounds) = (None, None, None, None);
-        let mut names: Vec<&[u8]> = Vec::with_capacity(20);
-        let self_closing;
-        loop {
-            while j < rest.len() && rest[j].is_ascii_whitespace() {
-                j += 1;
-            }
-            match rest.get(j) {
-                Some(b'>') => {
-                    self_closing = false;
-                    j += 1;
-                    break;
-                }
-                Some(b'/') if rest.get(j + 1) == Some(&b'>') => {
-                    self_closing = true;
-                    j += 2;
-                    break;
-                }
-                Some(_) => {}
-                None => return None,
-            }
-            let an = j;
-            while j < rest.len()
-                && rest[j] != b'='
-                && !rest[j].is_ascii_whitespace()
-                && rest[j] != b'>'
-            {
-                j += 1;
-            }
-            let attr = &rest[an..j];
-            if attr.is_empty() || rest.get(j) != Some(&b'=') {
-                return None;
-            }
-            j += 1;
-            let q = *rest.get(j)?;
-            if q != b'"' && q != b'\'' {
-                return None;
-            }
-            let vs = j + 1;
-            let ve = vs + rest[vs..].iter().position(|c| *c == q)?;
-            let val = &rest[vs..ve];
-            if val.contains(&b'<') || !entities_ok(val) {
-                return None;
-            }
-            // Attribute names must be unique (the full parser rejects duplicates).
-            if names.contains(&attr) || names.len() >= limits.max_attributes {
-                return None;
-            }
-            names.push(attr);
-            let slot = match attr {
-                b"class" => &mut class,
-                b"resource-id" => &mut rid,
-                b"package" => &mut package,
-                b"bounds" => &mut bounds,
-                _ => {
-                    j = ve + 1;
-                    continue;
-                }
-            };
-            *slot = Some(val);
-            j = ve + 1;
-        }
-        i = lt + j;
-        if !seen_root {
-            if name != b"hierarchy" || self_closing {
-                return None;
-            }
-            seen_root = true;
-            stack.push((name, 0));
-            continue;
-        }
-        if stack.is_empty() {
-            return None;
-        }
-        // Values with entities need decoding: leave those documents to the full parser.
-        let class_v = plain(class)?;
-        let rid_v = plain(rid)?;
-        let pkg_v = plain(package)?;
-        if let Some(bv) = bounds {
-            Bounds::parse(std::str::from_utf8(bv).ok()?)?;
-        }
-        let tag = std::str::from_utf8(name).ok()?;
-        let class_v = if !class_v.is_empty() {
-            class_v
-        } else if tag != "node" {
-            tag
+            k += d;
         } else {
-            ""
-        };
-        let parent_len = stack.last().map_or(0, |s| s.1);
-        buf.truncate(parent_len);
-        push_segment(&mut buf, class_v, rid_v);
-        ids.push(ControlPathId::of_canonical(&buf));
-        if ids.len() > limits.max_nodes as usize {
-            return None;
-        }
-        if !pkg_v.is_empty() {
-            match packages.iter_mut().find(|(p, _)| *p == pkg_v) {
-                Some(c) => c.1 += 1,
-                None => packages.push((pkg_v, 1)),
+            if v.get(k) != Some(&part) {
+                return false;
             }
-        }
-        // Near the depth limit, let the full parser decide (and explain).
-        if stack.len() + 2 > limits.max_depth as usize {
-            return None;
-        }
-        if !self_closing {
-            stack.push((name, buf.len()));
+            k += 1;
         }
     }
-    if !closed_root || !stack.is_empty() {
+    k == v.len()
+}
+
+/// The length of a leading XML declaration of a common form (`<?xml version="1.0"`,
+/// optional UTF-8 `encoding` and yes/no `standalone`, either quotes); `None` for anything
+/// else, which the full parser judges.
+fn xml_declaration_len(b: &[u8]) -> Option<usize> {
+    let end = memmem::find(b, b"?>")?;
+    let body = std::str::from_utf8(&b[..end])
+        .ok()?
+        .strip_prefix("<?xml ")?;
+    let mut parts = body.split_ascii_whitespace();
+    let unquote = |s: &str, key: &str| -> Option<String> {
+        let v = s.strip_prefix(key)?.strip_prefix('=')?;
+        let q = v.chars().next()?;
+        if q != '"' && q != '\'' {
+            return None;
+        }
+        Some(v.strip_prefix(q)?.strip_suffix(q)?.to_string())
+    };
+    if unquote(parts.next()?, "version")? != "1.0" {
         return None;
     }
-    let mut best: Option<(&str, usize)> = None;
-    for (p, c) in packages {
-        if best.is_none_or(|(_, bc)| c > bc) {
-            best = Some((p, c));
+    let mut next = parts.next();
+    if let Some(p) = next.filter(|p| p.starts_with("encoding")) {
+        if !unquote(p, "encoding")?.eq_ignore_ascii_case("utf-8") {
+            return None;
         }
+        next = parts.next();
     }
-    Some((
-        best.map_or(String::new(), |(p, _)| p.to_string()),
-        ControlPathSet::from_ids(ids),
-    ))
+    if let Some(p) = next {
+        if !matches!(unquote(p, "standalone")?.as_str(), "yes" | "no") {
+            return None;
+        }
+        next = parts.next();
+    }
+    next.is_none().then_some(end + 2)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    fn full(c: &[u8]) -> std::result::Result<(String, ControlPathSet), String> {
+        Screen::parse(&String::from_utf8_lossy(c), "t")
+            .map(|s| (s.package().to_string(), s.control_paths()))
+            .map_err(|e| e.to_string())
+    }
+
+    fn fast(c: &[u8]) -> std::result::Result<(String, ControlPathSet), String> {
+        PathScanner::new().scan(c, "t").map_err(|e| e.to_string())
+    }
 
     #[test]
     fn fast_and_full_agree_on_tricky_inputs() {
-        let cases = [
-            r#"<hierarchy rotation="1"><node class="A" resource-id="p:id/x" package="p" bounds="[0,0][1,1]"><node class="B" package="q"/></node><node class="C" package="p"/></hierarchy>trailing"#,
-            r#"<?xml version='1.0' encoding='UTF-8' standalone='yes' ?><hierarchy><!-- c --><android.widget.Button text="a &amp; b &#128512;" package="p"/></hierarchy>"#,
-            r#"<hierarchy><node class="A&amp;B" package="p"/></hierarchy>"#,
-            r#"<hierarchy><node class="A" bounds="[0,0][1"/></hierarchy>"#,
-            r#"<hierarchy><node class="A"></nod></hierarchy>"#,
-            r#"<hierarchy><node class="A" class="B"/></hierarchy>"#,
-            r#"<hierarchy><node text="&bogus;"/></hierarchy>"#,
-            "<hierarchy></hierarchy>",
-            "<root/>",
-            "",
+        let cases: &[&[u8]] = &[
+            br#"<hierarchy rotation="1"><node class="A" resource-id="p:id/x" package="p" bounds="[0,0][1,1]"><node class="B" package="q"/></node><node class="C" package="p"/></hierarchy>trailing"#,
+            br#"<?xml version='1.0' encoding='UTF-8' standalone='yes' ?><hierarchy><!-- c --><android.widget.Button text="a &amp; b &#128512;" package="p"/></hierarchy>"#,
+            br#"<?xml version="1.0" encoding="utf-8"?><hierarchy><node class="A" package="p"/></hierarchy>"#,
+            br#"<?xml version="1.1"?><hierarchy><node class="A" package="p"/></hierarchy>"#,
+            br#"<?xml version="1.0" encoding="latin1"?><hierarchy><node class="A"/></hierarchy>"#,
+            br#"<hierarchy><node class="A&amp;B" package="p"/></hierarchy>"#,
+            br#"<hierarchy><node class="A" bounds="[0,0][1"/></hierarchy>"#,
+            br#"<hierarchy><node class="A" bounds=" [0, 0][1,+1] "/></hierarchy>"#,
+            br#"<hierarchy><node class="A" bounds="[0,0][1,99999999999]"/></hierarchy>"#,
+            br#"<hierarchy><node class="A" bounds="[-5,0][1,2]"/></hierarchy>"#,
+            br#"<hierarchy><node class="A"></nod></hierarchy>"#,
+            br#"<hierarchy><node class="A"></ node></hierarchy>"#,
+            br#"<hierarchy><node class="A"></node ></hierarchy>"#,
+            br#"<hierarchy><node class="A" class="B"/></hierarchy>"#,
+            br#"<hierarchy><node foo="A" foo="B"/></hierarchy>"#,
+            br#"<hierarchy><node class="A"resource-id="B"/></hierarchy>"#,
+            br#"<hierarchy><node class = "A"/></hierarchy>"#,
+            br#"<hierarchy><node a:class="A"/></hierarchy>"#,
+            br#"<hierarchy><node text="&bogus;"/></hierarchy>"#,
+            br#"<hierarchy><node text="&#1;"/></hierarchy>"#,
+            br#"<hierarchy><node text="&#x41;&#65;"/></hierarchy>"#,
+            br#"<hierarchy><node text="a<b"/></hierarchy>"#,
+            br#"<hierarchy><node text="]]>"/>x]]>y</hierarchy>"#,
+            br#"<hierarchy><node class='A' text='"'/></hierarchy>"#,
+            "<hierarchy><node class=\"A\" text=\"\u{1}\"/></hierarchy>".as_bytes(),
+            "<hierarchy><node class=\"A\" text=\"\u{FFFE}\"/></hierarchy>".as_bytes(),
+            "<hierarchy><node class=\"\u{e9}A\" resource-id=\"\u{4e2d}\"/></hierarchy>".as_bytes(),
+            b"<hierarchy><node class=\"A\xff\"/></hierarchy>",
+            b"<hierarchy><node class=\"A\" text=\"\xff\xfe\"/></hierarchy>",
+            b"\xef\xbb\xbf  <hierarchy><node class=\"A\"/></hierarchy>",
+            b"ERROR: could not get idle state<hierarchy></hierarchy>",
+            br#"<hierarchy><node class="A"/></hierarchy><hierarchy></hierarchy>"#,
+            b"<hierarchy><![CDATA[x]]><node/></hierarchy>",
+            b"<hierarchy><?pi x?><node/></hierarchy>",
+            b"<hierarchy><node></node><node/></hierarchy>",
+            b"<hierarchy/>",
+            "<hierarchy></hierarchy>".as_bytes(),
+            b"<root/>",
+            b"",
         ];
         for c in cases {
-            let fast = package_and_paths(c, "t").map_err(|e| e.to_string());
-            let full = Screen::parse(c, "t")
-                .map(|s| (s.package().to_string(), s.control_paths()))
-                .map_err(|e| e.to_string());
-            assert_eq!(fast, full, "{c}");
+            assert_eq!(fast(c), full(c), "{}", String::from_utf8_lossy(c));
+        }
+    }
+
+    /// On the real dumps the fast path itself answers (it would be no faster if it
+    /// declined), and agrees with the full parser.
+    #[test]
+    fn fast_path_takes_the_real_dumps() {
+        let dir =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/dumps");
+        if !dir.is_dir() {
+            eprintln!("note: {} is absent; skipped", dir.display());
+            return;
+        }
+        let mut stack = vec![dir];
+        let (mut total, mut fast_ones, mut declined) = (0, 0, Vec::new());
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap().flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p);
+                    continue;
+                }
+                if !p.extension().is_some_and(|x| x == "xml" || x == "uix") {
+                    continue;
+                }
+                let bytes = std::fs::read(&p).unwrap();
+                total += 1;
+                match PathScanner::new().fast(&bytes, &ParseLimits::default()) {
+                    Some(r) => {
+                        fast_ones += 1;
+                        assert_eq!(Ok(r), full(&bytes), "{}", p.display());
+                    }
+                    None => declined.push(p.display().to_string()),
+                }
+            }
+        }
+        eprintln!("fast path: {fast_ones} of {total}; declined: {declined:?}");
+        assert!(fast_ones * 10 >= total * 9, "declined: {declined:?}");
+    }
+
+    #[test]
+    fn plain_bounds_accepts_only_what_bounds_parse_accepts() {
+        for v in [
+            "[0,0][1080,1920]",
+            "[-5,3][7,8]",
+            "[0,0][1,",
+            "[0,0]x[1,1]",
+            "[0,0][1,1]]",
+            "[,0][1,1]",
+            "[0,0][1,1][2,2]",
+            "[1234567890,0][1,1]",
+            "",
+        ] {
+            if plain_bounds(v.as_bytes()) {
+                assert!(Bounds::parse(v).is_some(), "{v}");
+            }
+        }
+        assert!(plain_bounds(b"[0,0][1080,1920]"));
+        assert!(plain_bounds(b"[-5,3][7,8]"));
+    }
+
+    /// Dump-shaped documents with a random byte changed, inserted or removed: the fast
+    /// scan either declines (and the full parser answers) or agrees with it.
+    fn arb_doc() -> impl Strategy<Value = Vec<u8>> {
+        let base = br#"<?xml version='1.0' encoding='UTF-8' standalone='yes' ?><hierarchy rotation="0"><node index="0" text="a &amp; b" resource-id="p:id/root" class="android.widget.FrameLayout" package="p" bounds="[0,0][1080,1920]"><node index="0" text="" resource-id="" class="android.widget.TextView" package="p" content-desc="x" bounds="[0,0][10,10]" /><node class="B" package="q"><node class="C"/></node></node></hierarchy>"#;
+        let n = base.len();
+        (
+            prop::collection::vec((0..n, 0u8..3, any::<u8>()), 0..4),
+            Just(base.to_vec()),
+        )
+            .prop_map(|(edits, mut doc)| {
+                for (at, kind, byte) in edits {
+                    let at = at.min(doc.len().saturating_sub(1));
+                    let interesting = b"<>/=\"'&;# :-[],!?x\n";
+                    let byte = interesting[byte as usize % interesting.len()];
+                    match kind {
+                        0 if !doc.is_empty() => doc[at] = byte,
+                        1 => doc.insert(at, byte),
+                        _ if !doc.is_empty() => {
+                            doc.remove(at);
+                        }
+                        _ => {}
+                    }
+                }
+                doc
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+        #[test]
+        fn fast_and_full_agree_on_mutated_dumps(doc in arb_doc()) {
+            prop_assert_eq!(fast(&doc), full(&doc));
         }
     }
 }

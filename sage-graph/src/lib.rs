@@ -47,7 +47,7 @@ pub use droidbot::{
     ExportReport, ImportReport, export_droidbot, import_droidbot, read_utg, screen_from_views,
 };
 pub use error::{GraphError, Result};
-pub use fast::package_and_paths;
+pub use fast::{PathScanner, package_and_paths};
 pub use graph::{
     GRAPH_FORMAT_VERSION, GraphStats, Region, ScreenId, ScreenNode, Step, Transition, UiGraph,
     write_atomic,
