@@ -284,62 +284,133 @@ fn first_json_object(text: &str) -> Option<Value> {
     all_json_objects(text).into_iter().next()
 }
 
-/// Every top-level JSON object in `text` that parses, in order.
+/// Every top-level JSON object in `text` that parses, in order: from each `{` (left to
+/// right, past the objects already read) to the `}` that balances it, skipping strings,
+/// the spans that parse as objects.
+///
+/// # Complexity
+/// O(n) to find every span ([`balanced_ends`]), plus the JSON parses of the spans tried.
 fn all_json_objects(text: &str) -> Vec<Value> {
-    let bytes = text.as_bytes();
+    let (opens, ends) = balanced_ends(text.as_bytes());
     let mut out = Vec::new();
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] != b'{' {
-            i += 1;
+    let mut from = 0;
+    for (&start, end) in opens.iter().zip(ends) {
+        let Some(end) = end else { continue };
+        if start < from {
             continue;
         }
-        match balanced_end(bytes, i) {
-            Some(end) => {
-                if let Ok(v) = serde_json::from_str::<Value>(&text[i..=end]) {
-                    if v.is_object() {
-                        out.push(v);
-                        i = end + 1;
-                        continue;
-                    }
-                }
-                i += 1;
+        if let Ok(v) = serde_json::from_str::<Value>(&text[start..=end]) {
+            if v.is_object() {
+                out.push(v);
+                from = end + 1;
             }
-            None => i += 1,
         }
     }
     out
 }
 
-/// Index of the `}` closing the `{` at `start`, skipping strings.
-fn balanced_end(bytes: &[u8], start: usize) -> Option<usize> {
-    let mut depth = 0usize;
-    let mut in_string = false;
-    let mut escaped = false;
-    for (k, &b) in bytes.iter().enumerate().skip(start) {
-        if in_string {
-            if escaped {
-                escaped = false;
-            } else if b == b'\\' {
-                escaped = true;
-            } else if b == b'"' {
-                in_string = false;
-            }
-            continue;
-        }
+/// The positions of every `{` of `bytes`, in order, and for each the position of the
+/// `}` that closes it when the text is read from that `{` with strings skipped (`{` and
+/// `}` inside `"..."` do not count), `None` when none does. Each `{` is read on its
+/// own: a `{` inside what an earlier `{` reads as a string is outside a string for its
+/// own read (a model's truncated object may hold a whole one in an unterminated string).
+///
+/// One pass. Reads begun at different `{` differ only in their string state, of which
+/// there are three (outside a string, inside, just after a backslash inside): the pass
+/// keeps one stack of open braces per state, an entry being a class of `{` (union-find)
+/// that the same `}` will close. Reads that reach the same state at the same byte go on
+/// identically from there, so their stacks are merged, top to top.
+///
+/// # Complexity
+/// O(n α(n)) time and O(n) memory for n bytes: a merge costs the length of the shorter
+/// stack, which it removes from the total of the stack lengths, and that total grows by
+/// one per `{` only.
+fn balanced_ends(bytes: &[u8]) -> (Vec<usize>, Vec<Option<usize>>) {
+    const CODE: usize = 0;
+    const STRING: usize = 1;
+    const ESCAPE: usize = 2;
+    let mut classes = Classes::default();
+    // One stack per string state; an entry is one class (any member of it).
+    let mut lanes: [Vec<usize>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for (k, &b) in bytes.iter().enumerate() {
+        // Whatever follows a backslash is inside the string again.
+        let escaped = std::mem::take(&mut lanes[ESCAPE]);
         match b {
-            b'"' => in_string = true,
-            b'{' => depth += 1,
+            // A read begun here is outside a string, as is every read on the CODE
+            // stack: the brace opens there.
+            b'{' => lanes[CODE].push(classes.open(k)),
             b'}' => {
-                depth = depth.checked_sub(1)?;
-                if depth == 0 {
-                    return Some(k);
+                if let Some(top) = lanes[CODE].pop() {
+                    classes.close(top, k);
                 }
             }
+            b'"' => lanes.swap(CODE, STRING),
+            b'\\' => lanes[ESCAPE] = std::mem::take(&mut lanes[STRING]),
             _ => {}
         }
+        if !escaped.is_empty() {
+            let string = std::mem::take(&mut lanes[STRING]);
+            lanes[STRING] = classes.merge(string, escaped);
+        }
     }
-    None
+    classes.finish()
+}
+
+/// The `{` seen by [`balanced_ends`], as union-find classes closed by one `}`.
+#[derive(Default)]
+struct Classes {
+    /// Position of each `{`, in order.
+    at: Vec<usize>,
+    /// Union-find parent of each `{` (by order).
+    parent: Vec<usize>,
+    /// The `}` that closed a class, on its root.
+    closed_at: Vec<Option<usize>>,
+}
+
+impl Classes {
+    fn open(&mut self, at: usize) -> usize {
+        let id = self.at.len();
+        self.at.push(at);
+        self.parent.push(id);
+        self.closed_at.push(None);
+        id
+    }
+
+    fn root(&mut self, mut x: usize) -> usize {
+        while self.parent[x] != x {
+            self.parent[x] = self.parent[self.parent[x]];
+            x = self.parent[x];
+        }
+        x
+    }
+
+    fn close(&mut self, class: usize, at: usize) {
+        let r = self.root(class);
+        self.closed_at[r] = Some(at);
+    }
+
+    /// Merges the stacks of two reads that go on identically: the tops are closed by
+    /// the same `}`, and so on down. Costs the length of the shorter stack.
+    fn merge(&mut self, a: Vec<usize>, b: Vec<usize>) -> Vec<usize> {
+        let (mut long, short) = if a.len() >= b.len() { (a, b) } else { (b, a) };
+        let offset = long.len() - short.len();
+        for (t, &x) in short.iter().enumerate() {
+            let (rx, ry) = (self.root(x), self.root(long[offset + t]));
+            self.parent[rx] = ry;
+            long[offset + t] = ry;
+        }
+        long
+    }
+
+    fn finish(mut self) -> (Vec<usize>, Vec<Option<usize>>) {
+        let ends = (0..self.at.len())
+            .map(|id| {
+                let r = self.root(id);
+                self.closed_at[r]
+            })
+            .collect();
+        (self.at, ends)
+    }
 }
 
 /// Reads a `mobile_use` action from `{"name", "arguments"}` or a bare arguments object.
@@ -892,6 +963,82 @@ mod tests {
             let json = serde_json::json!({"name": "mobile_use", "arguments": a});
             let r = parse_response(&format!("<tool_call>\n{json}\n</tool_call>"));
             assert_eq!(r.tool, Some(a));
+        }
+    }
+
+    /// The matcher as it was before [`balanced_ends`]: a scan from one `{` to the `}`
+    /// that balances it, skipping strings. Quadratic over a whole text; the oracle.
+    fn balanced_end_by_rescan(bytes: &[u8], start: usize) -> Option<usize> {
+        let mut depth = 0usize;
+        let mut in_string = false;
+        let mut escaped = false;
+        for (k, &b) in bytes.iter().enumerate().skip(start) {
+            if in_string {
+                if escaped {
+                    escaped = false;
+                } else if b == b'\\' {
+                    escaped = true;
+                } else if b == b'"' {
+                    in_string = false;
+                }
+                continue;
+            }
+            match b {
+                b'"' => in_string = true,
+                b'{' => depth += 1,
+                b'}' => {
+                    depth = depth.checked_sub(1)?;
+                    if depth == 0 {
+                        return Some(k);
+                    }
+                }
+                _ => {}
+            }
+        }
+        None
+    }
+
+    fn ends_by_rescan(text: &str) -> (Vec<usize>, Vec<Option<usize>>) {
+        let b = text.as_bytes();
+        let opens: Vec<usize> = (0..b.len()).filter(|&i| b[i] == b'{').collect();
+        let ends = opens
+            .iter()
+            .map(|&i| balanced_end_by_rescan(b, i))
+            .collect();
+        (opens, ends)
+    }
+
+    #[test]
+    fn each_brace_is_read_on_its_own_string_state() {
+        // The first `{` reads `{"a":1}` as the inside of a string that never ends; the
+        // second, read on its own, is a whole object.
+        let text = r#"Thought: {"note": "tap {"name": "mobile_use", "arguments": {"action": "click", "coordinate": [5, 6]}}"#;
+        let r = parse_response(text);
+        assert_eq!(r.tool, Some(ToolAction::Click { coordinate: [5, 6] }));
+        assert_eq!(r.format, Some(ResponseFormat::BareJson));
+        // Escapes: after `\"` the string goes on, after `\\"` it ends.
+        for text in [
+            r#"{"a": "x\"} {"b": 1}"#,
+            r#"{"a": "x\\"} {"b": "\\\"{"} } }"#,
+            r#"}}{{"}"{"\{"}"#,
+            "{{{{{",
+        ] {
+            assert_eq!(
+                balanced_ends(text.as_bytes()),
+                ends_by_rescan(text),
+                "{text}"
+            );
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 2000, ..Default::default() })]
+
+        /// The one-pass matcher closes every `{` where a scan from that `{` alone does,
+        /// on texts made of the characters that matter (braces, quotes, backslashes).
+        #[test]
+        fn one_pass_matching_agrees_with_a_scan_from_each_brace(text in r#"[{}"\\a:1 ]{0,64}"#) {
+            proptest::prop_assert_eq!(balanced_ends(text.as_bytes()), ends_by_rescan(&text));
         }
     }
 }
