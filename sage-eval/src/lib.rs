@@ -58,8 +58,9 @@ pub use error::{EvalError, Result};
 pub use matching::{MatcherPreset, actions_match, normalize_text, text_match};
 pub use metrics::{
     CONDITIONS, ClassScore, NO_PRIOR, PREDICTION_FORMAT_VERSION, Prediction, ReliabilityMetrics,
-    Scored, StepMetrics, StepScore, UnparsedExample, UnparsedSummary, read_jsonl, read_predictions,
-    read_test_samples, reliability_metrics, score, step_metrics,
+    Scored, StepMetrics, StepScore, UnparsedExample, UnparsedSummary, read_jsonl,
+    read_jsonl_with_limits, read_predictions, read_test_samples, reliability_metrics, score,
+    step_metrics,
 };
 pub use online::{
     Episode, ONLINE_FORMAT_VERSION, OnlineConfig, OnlineReport, OnlineSetup, OnlineTask, RETRIEVED,

@@ -11,7 +11,6 @@
 //!   set FOLLOW/PARTIAL/IGNORE; a class never predicted has precision 0 and F1 0.
 
 use std::collections::{BTreeMap, HashMap};
-use std::io::BufRead;
 use std::path::Path;
 
 use sage_perturb::Reliability;
@@ -352,31 +351,38 @@ fn ratio(a: usize, b: usize) -> f64 {
     if b == 0 { 0.0 } else { a as f64 / b as f64 }
 }
 
-/// Reads a JSONL file of `T` records, skipping blank lines; errors name the line.
+/// Reads a JSONL file of `T` records, skipping blank lines, under the default
+/// [`sage_prior::JsonlLimits`]; errors name the file and the line.
 pub fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let file = std::fs::File::open(path).map_err(|e| EvalError::io(path, e))?;
+    read_jsonl_with_limits(path, sage_prior::JsonlLimits::default())
+}
+
+/// [`read_jsonl`] under `limits`: a file larger than `limits.max_file_bytes` is refused
+/// before anything is read; a line longer than `limits.max_line_bytes` (read no further
+/// than that) or not UTF-8 is rejected at its line.
+pub fn read_jsonl_with_limits<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    limits: sage_prior::JsonlLimits,
+) -> Result<Vec<T>> {
+    let record = |line: usize, message: String| EvalError::Record {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let reader = sage_prior::jsonl::open_jsonl(path, limits).map_err(|e| match e {
+        sage_prior::PriorError::Io { source, .. } => EvalError::io(path, source),
+        other => EvalError::Invalid(other.to_string()),
+    })?;
     let mut out = Vec::new();
-    for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(|e| {
-            // `lines()` reports bytes that are not UTF-8 as InvalidData: say which line.
-            if e.kind() == std::io::ErrorKind::InvalidData {
-                EvalError::Record {
-                    path: path.to_path_buf(),
-                    line: i + 1,
-                    message: "not valid UTF-8 text".into(),
-                }
-            } else {
-                EvalError::io(path, e)
-            }
+    for (i, line) in sage_prior::JsonlLines::new(reader, limits).enumerate() {
+        let line = line.map_err(|e| match e {
+            sage_prior::LineError::Io(e) => EvalError::io(path, e),
+            other => record(i + 1, other.to_string()),
         })?;
         if line.trim().is_empty() {
             continue;
         }
-        let v: T = serde_json::from_str(&line).map_err(|e| EvalError::Record {
-            path: path.to_path_buf(),
-            line: i + 1,
-            message: e.to_string(),
-        })?;
+        let v: T = serde_json::from_str(&line).map_err(|e| record(i + 1, e.to_string()))?;
         out.push(v);
     }
     Ok(out)

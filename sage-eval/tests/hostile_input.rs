@@ -178,6 +178,49 @@ fn jsonl_readers_name_the_file_and_line_of_broken_bytes() {
     }
 }
 
+#[test]
+fn jsonl_readers_refuse_files_and_lines_over_their_limits_naming_file_and_line() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("test_samples.jsonl");
+    let short = "{\"id\": \"a\"}";
+    let long = "{\"id\": \"abc\"}";
+    std::fs::write(&path, format!("{short}\n\n{long}\n")).expect("write");
+    let limits = |max_file_bytes, max_line_bytes| sage_prior::JsonlLimits {
+        max_file_bytes,
+        max_line_bytes,
+    };
+    let read = |l| sage_eval::read_jsonl_with_limits::<serde_json::Value>(&path, l);
+    assert_eq!(
+        read(limits(1 << 20, long.len()))
+            .expect("at the limit")
+            .len(),
+        2
+    );
+    let msg = read(limits(1 << 20, long.len() - 1))
+        .expect_err("line too long")
+        .to_string();
+    assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("line 3: line longer than the limit"), "{msg}");
+    let size = std::fs::metadata(&path).expect("size").len();
+    let msg = read(limits(size - 1, 1 << 20))
+        .expect_err("file too large")
+        .to_string();
+    assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("more than the limit"), "{msg}");
+    // A sparse file one byte over the default limit: refused by both dataset readers
+    // from its metadata, without reading gigabytes.
+    std::fs::File::create(&path)
+        .and_then(|f| f.set_len(sage_prior::MAX_JSONL_FILE_BYTES + 1))
+        .expect("sparse file");
+    for msg in [
+        read_predictions(&path).expect_err("huge").to_string(),
+        read_test_samples(&path).expect_err("huge").to_string(),
+    ] {
+        assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+        assert!(msg.contains("more than the limit"), "{msg}");
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
 

@@ -218,6 +218,12 @@ impl UiGraph {
     }
 }
 
+/// Largest `graph.json` that [`UiGraph::load`] reads: 1 GiB. A graph of a long run
+/// (thousands of screens, each with its full tree) is tens of megabytes; the limit
+/// keeps a corrupt or hostile file from exhausting memory, as the file is read whole.
+/// [`UiGraph::load_with_limit`] takes another one.
+pub const MAX_GRAPH_JSON_BYTES: u64 = 1 << 30;
+
 /// The `format_version` of `graph.json` this crate writes and reads.
 pub const GRAPH_FORMAT_VERSION: u32 = 1;
 
@@ -590,9 +596,56 @@ impl UiGraph {
         write_atomic(path, self.to_json()?.as_bytes())
     }
 
-    /// Reads a `graph.json` file.
+    /// Reads a `graph.json` file of at most [`MAX_GRAPH_JSON_BYTES`] (see
+    /// [`UiGraph::load_with_limit`]).
     pub fn load(path: &std::path::Path) -> crate::Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::GraphError::io(path, e))?;
+        Self::load_with_limit(path, MAX_GRAPH_JSON_BYTES)
+    }
+
+    /// Reads a `graph.json` file of at most `max_bytes`. The size is checked from the
+    /// file's metadata before anything is read, and again while reading (a file that
+    /// grows meanwhile); bytes that are not UTF-8 are rejected at their line and column.
+    pub fn load_with_limit(path: &std::path::Path, max_bytes: u64) -> crate::Result<Self> {
+        use std::io::Read as _;
+        let bad = |message: String| crate::GraphError::Format {
+            path: path.to_path_buf(),
+            message,
+        };
+        let file = std::fs::File::open(path).map_err(|e| crate::GraphError::io(path, e))?;
+        let size = file
+            .metadata()
+            .map_err(|e| crate::GraphError::io(path, e))?
+            .len();
+        if size > max_bytes {
+            return Err(bad(format!(
+                "file is {size} bytes, more than the limit of {max_bytes} bytes for a graph.json"
+            )));
+        }
+        let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
+        file.take(max_bytes.saturating_add(1))
+            .read_to_end(&mut bytes)
+            .map_err(|e| crate::GraphError::io(path, e))?;
+        if bytes.len() as u64 > max_bytes {
+            return Err(bad(format!(
+                "file grew past the limit of {max_bytes} bytes for a graph.json while being read"
+            )));
+        }
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let at = e.utf8_error().valid_up_to();
+            let before = &e.as_bytes()[..at];
+            let line = before.split(|b| *b == b'\n').count();
+            let line_start = before
+                .iter()
+                .rposition(|b| *b == b'\n')
+                .map_or(0, |i| i + 1);
+            let column = String::from_utf8_lossy(&before[line_start..])
+                .chars()
+                .count()
+                + 1;
+            bad(format!(
+                "line {line}, column {column}: not valid UTF-8 text"
+            ))
+        })?;
         Self::from_json(&text, path)
     }
 

@@ -49,8 +49,8 @@ pub use droidbot::{
 pub use error::{GraphError, Result};
 pub use fast::{PathScanner, package_and_paths};
 pub use graph::{
-    GRAPH_FORMAT_VERSION, GraphStats, Region, ScreenId, ScreenNode, Step, Transition, UiGraph,
-    write_atomic,
+    GRAPH_FORMAT_VERSION, GraphStats, MAX_GRAPH_JSON_BYTES, Region, ScreenId, ScreenNode, Step,
+    Transition, UiGraph, write_atomic,
 };
 pub use path::{ControlPathId, ControlPathSet, push_segment};
 pub use screen::{Bounds, Node, NodeFlags, ParseLimits, Screen, escape};

@@ -394,6 +394,53 @@ fn graph_json_with_a_corrupted_screen_is_rejected_naming_the_file() {
 }
 
 #[test]
+fn graph_json_over_the_size_limit_is_refused_before_reading() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("graph.json");
+    let mut g = UiGraph::new("com.example");
+    let xml =
+        r#"<hierarchy><node class="a" package="com.example" bounds="[0,0][10,10]"/></hierarchy>"#;
+    g.add_screen(sage_graph::ScreenNode::new(
+        Screen::parse(xml, ORIGIN).expect("screen"),
+        None,
+        None,
+    ));
+    g.save(&path).expect("save");
+    let len = std::fs::metadata(&path).expect("size").len();
+    // Exactly the limit is read; one byte less is refused, naming the file and sizes.
+    UiGraph::load_with_limit(&path, len).expect("at the limit");
+    let msg = UiGraph::load_with_limit(&path, len - 1)
+        .expect_err("over the limit")
+        .to_string();
+    assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+    assert!(
+        msg.contains(&format!(
+            "file is {len} bytes, more than the limit of {}",
+            len - 1
+        )),
+        "{msg}"
+    );
+    // A sparse file one byte over the default limit: refused from its metadata, without
+    // reading (or allocating) a gigabyte.
+    let huge = dir.path().join("huge.json");
+    std::fs::File::create(&huge)
+        .and_then(|f| f.set_len(sage_graph::MAX_GRAPH_JSON_BYTES + 1))
+        .expect("sparse file");
+    let msg = UiGraph::load(&huge).expect_err("huge").to_string();
+    assert!(msg.contains("more than the limit"), "{msg}");
+}
+
+#[test]
+fn graph_json_with_non_utf8_bytes_is_rejected_at_the_line_and_column() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("graph.json");
+    std::fs::write(&path, b"{\n  \"app\": \"caf\xe9\"\n}\n").expect("write");
+    let msg = UiGraph::load(&path).expect_err("not UTF-8").to_string();
+    assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("line 2, column 14: not valid UTF-8"), "{msg}");
+}
+
+#[test]
 fn droidbot_screenshot_names_from_outside_never_reach_outside_files() {
     let dir = tempfile::tempdir().expect("temp dir");
     let base = dir.path().join("run");

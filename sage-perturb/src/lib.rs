@@ -51,7 +51,7 @@ pub use measure::{RetrievalReport, measure_retrieval};
 pub use ops::{MIXTURE_SLOT, PerturbConfig, Perturber, rng_for};
 pub use perturbed::{
     DriftOperator, PERTURBED_FORMAT_VERSION, PerturbedPrior, Reliability, check_perturbed,
-    read_perturbed, read_perturbed_from, write_perturbed,
+    read_perturbed, read_perturbed_from, read_perturbed_with_limits, write_perturbed,
 };
 pub use rephrase::{Rephraser, RuleRephraser};
 pub use weights::Weights;

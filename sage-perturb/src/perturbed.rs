@@ -195,10 +195,25 @@ pub fn read_perturbed_from<R: std::io::BufRead>(
     )?)
 }
 
-/// Reads a `perturbed.jsonl` file.
+/// Reads a `perturbed.jsonl` file under the default [`sage_prior::JsonlLimits`] (a file
+/// too large is refused before reading, a line too long at its line).
 pub fn read_perturbed(path: &std::path::Path) -> crate::Result<Vec<PerturbedPrior>> {
-    let f = std::fs::File::open(path).map_err(|e| sage_prior::PriorError::io(path, e))?;
-    read_perturbed_from(std::io::BufReader::new(f), &path.display().to_string())
+    read_perturbed_with_limits(path, sage_prior::JsonlLimits::default())
+}
+
+/// Reads a `perturbed.jsonl` file under `limits`.
+pub fn read_perturbed_with_limits(
+    path: &std::path::Path,
+    limits: sage_prior::JsonlLimits,
+) -> crate::Result<Vec<PerturbedPrior>> {
+    let reader = sage_prior::jsonl::open_jsonl(path, limits)?;
+    Ok(sage_prior::jsonl::read_records_with_limits(
+        reader,
+        &path.display().to_string(),
+        PERTURBED_FORMAT_VERSION,
+        limits,
+        check_perturbed,
+    )?)
 }
 
 /// Writes a `perturbed.jsonl` file.

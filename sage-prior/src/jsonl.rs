@@ -2,7 +2,7 @@
 
 use std::collections::HashSet;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
 use serde::Serialize;
@@ -79,36 +79,200 @@ pub fn parse_record<T: DeserializeOwned>(
     })
 }
 
-/// Reads JSONL records of type `T` from `reader` (blank lines skipped). `check` validates
-/// each record and returns `Err((field, message))` for a bad one.
+/// Largest JSONL file (`priors.jsonl`, `perturbed.jsonl`, `test_samples.jsonl`,
+/// `preds.jsonl`) the readers take: 4 GiB. Checked from the file's metadata before
+/// anything is read, and by counting bytes while reading (a pipe, a file that grows):
+/// every record read is kept in memory, so this bounds what a file can make us hold.
+pub const MAX_JSONL_FILE_BYTES: u64 = 4 << 30;
+
+/// Longest JSONL line (one record, without its line break) the readers take: 256 MiB.
+/// Lines are read one at a time and never beyond this, so a file without line breaks
+/// cannot make a reader hold more than the limit at once.
+pub const MAX_JSONL_LINE_BYTES: usize = 256 << 20;
+
+/// The size limits of a JSONL reader ([`MAX_JSONL_FILE_BYTES`] and
+/// [`MAX_JSONL_LINE_BYTES`] by default).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct JsonlLimits {
+    /// Most bytes in the file.
+    pub max_file_bytes: u64,
+    /// Most bytes in one line, its line break not counted.
+    pub max_line_bytes: usize,
+}
+
+impl Default for JsonlLimits {
+    fn default() -> Self {
+        JsonlLimits {
+            max_file_bytes: MAX_JSONL_FILE_BYTES,
+            max_line_bytes: MAX_JSONL_LINE_BYTES,
+        }
+    }
+}
+
+/// Why a JSONL line could not be read. Each crate maps it to its own error with the
+/// file and the line (the count of lines read, from 1).
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum LineError {
+    /// The line is longer than [`JsonlLimits::max_line_bytes`].
+    TooLong {
+        /// The limit.
+        limit: usize,
+    },
+    /// The file went past [`JsonlLimits::max_file_bytes`] at this line.
+    FileTooLarge {
+        /// The limit.
+        limit: u64,
+    },
+    /// The line is not UTF-8.
+    NotUtf8,
+    /// Reading failed.
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for LineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LineError::TooLong { limit } => {
+                write!(f, "line longer than the limit of {limit} bytes")
+            }
+            LineError::FileTooLarge { limit } => {
+                write!(f, "file longer than the limit of {limit} bytes")
+            }
+            LineError::NotUtf8 => f.write_str("not valid UTF-8 text"),
+            LineError::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// The lines of a JSONL reader, each read up to [`JsonlLimits::max_line_bytes`] and
+/// no further, with the file's total bounded by [`JsonlLimits::max_file_bytes`]. Like
+/// [`BufRead::lines`], a line break is `\n` or `\r\n` and is not part of the line.
+#[derive(Debug)]
+pub struct JsonlLines<R> {
+    reader: R,
+    limits: JsonlLimits,
+    total: u64,
+    done: bool,
+}
+
+impl<R: BufRead> JsonlLines<R> {
+    /// The lines of `reader` under `limits`.
+    pub fn new(reader: R, limits: JsonlLimits) -> Self {
+        JsonlLines {
+            reader,
+            limits,
+            total: 0,
+            done: false,
+        }
+    }
+}
+
+impl<R: BufRead> Iterator for JsonlLines<R> {
+    type Item = std::result::Result<String, LineError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let mut buf = Vec::new();
+        // A line may hold `max_line_bytes` and its line break (at most two bytes): a read
+        // that goes further is a line too long, and stops there.
+        let cap = (self.limits.max_line_bytes as u64).saturating_add(2);
+        let n = match self.reader.by_ref().take(cap).read_until(b'\n', &mut buf) {
+            Ok(n) => n,
+            Err(e) => {
+                self.done = true;
+                return Some(Err(LineError::Io(e)));
+            }
+        };
+        if n == 0 {
+            self.done = true;
+            return None;
+        }
+        self.total += n as u64;
+        if self.total > self.limits.max_file_bytes {
+            self.done = true;
+            return Some(Err(LineError::FileTooLarge {
+                limit: self.limits.max_file_bytes,
+            }));
+        }
+        if buf.last() == Some(&b'\n') {
+            buf.pop();
+            if buf.last() == Some(&b'\r') {
+                buf.pop();
+            }
+        }
+        if buf.len() > self.limits.max_line_bytes {
+            self.done = true;
+            return Some(Err(LineError::TooLong {
+                limit: self.limits.max_line_bytes,
+            }));
+        }
+        Some(String::from_utf8(buf).map_err(|_| {
+            self.done = true;
+            LineError::NotUtf8
+        }))
+    }
+}
+
+/// Opens a JSONL file for [`JsonlLines`], refusing from its metadata a file larger
+/// than `limits.max_file_bytes` before anything is read.
+pub fn open_jsonl(path: &Path, limits: JsonlLimits) -> Result<BufReader<File>> {
+    let f = File::open(path).map_err(|e| PriorError::io(path, e))?;
+    let size = f.metadata().map_err(|e| PriorError::io(path, e))?.len();
+    if size > limits.max_file_bytes {
+        return Err(PriorError::Format {
+            origin: path.display().to_string(),
+            message: format!(
+                "file is {size} bytes, more than the limit of {} bytes for a JSONL file",
+                limits.max_file_bytes
+            ),
+        });
+    }
+    Ok(BufReader::new(f))
+}
+
+/// Reads JSONL records of type `T` from `reader` (blank lines skipped) under the default
+/// [`JsonlLimits`]. `check` validates each record and returns `Err((field, message))`
+/// for a bad one.
 pub fn read_records<T: DeserializeOwned, R: BufRead>(
     reader: R,
     origin: &str,
     version: u32,
+    check: impl FnMut(&T) -> std::result::Result<(), (String, String)>,
+) -> Result<Vec<T>> {
+    read_records_with_limits(reader, origin, version, JsonlLimits::default(), check)
+}
+
+/// [`read_records`] under `limits`: a line too long, a file too long or bytes that are
+/// not UTF-8 are rejected with the line.
+pub fn read_records_with_limits<T: DeserializeOwned, R: BufRead>(
+    reader: R,
+    origin: &str,
+    version: u32,
+    limits: JsonlLimits,
     mut check: impl FnMut(&T) -> std::result::Result<(), (String, String)>,
 ) -> Result<Vec<T>> {
     let mut out = Vec::new();
-    for (i, line) in reader.lines().enumerate() {
-        let line = line.map_err(|e| {
-            // `lines()` reports bytes that are not UTF-8 as InvalidData: say which line.
-            if e.kind() == std::io::ErrorKind::InvalidData {
-                PriorError::Record {
-                    origin: origin.to_string(),
-                    line: i + 1,
-                    field: String::new(),
-                    message: "not valid UTF-8 text".into(),
-                }
-            } else {
-                PriorError::io(origin, e)
-            }
+    for (i, line) in JsonlLines::new(reader, limits).enumerate() {
+        let i = i + 1;
+        let line = line.map_err(|e| match e {
+            LineError::Io(e) => PriorError::io(origin, e),
+            other => PriorError::Record {
+                origin: origin.to_string(),
+                line: i,
+                field: String::new(),
+                message: other.to_string(),
+            },
         })?;
         if line.trim().is_empty() {
             continue;
         }
-        let rec: T = parse_record(&line, origin, i + 1, version)?;
+        let rec: T = parse_record(&line, origin, i, version)?;
         check(&rec).map_err(|(field, message)| PriorError::Record {
             origin: origin.to_string(),
-            line: i + 1,
+            line: i,
             field: if field.is_empty() {
                 field
             } else {
@@ -157,10 +321,19 @@ pub fn check_prior(p: &Prior) -> std::result::Result<(), (String, String)> {
     Ok(())
 }
 
-/// Reads `priors.jsonl` from a reader; `origin` names it in errors. Ids must be unique.
+/// Reads `priors.jsonl` from a reader under the default [`JsonlLimits`]; `origin` names
+/// it in errors. Ids must be unique.
 pub fn read_priors_from<R: BufRead>(reader: R, origin: &str) -> Result<Vec<Prior>> {
+    read_priors_limited(reader, origin, JsonlLimits::default())
+}
+
+fn read_priors_limited<R: BufRead>(
+    reader: R,
+    origin: &str,
+    limits: JsonlLimits,
+) -> Result<Vec<Prior>> {
     let mut ids = HashSet::new();
-    read_records(reader, origin, PRIOR_FORMAT_VERSION, |p: &Prior| {
+    read_records_with_limits(reader, origin, PRIOR_FORMAT_VERSION, limits, |p: &Prior| {
         check_prior(p)?;
         if ids.insert(p.id.clone()) {
             Ok(())
@@ -170,10 +343,16 @@ pub fn read_priors_from<R: BufRead>(reader: R, origin: &str) -> Result<Vec<Prior
     })
 }
 
-/// Reads a `priors.jsonl` file.
+/// Reads a `priors.jsonl` file under the default [`JsonlLimits`].
 pub fn read_priors(path: &Path) -> Result<Vec<Prior>> {
-    let f = File::open(path).map_err(|e| PriorError::io(path, e))?;
-    read_priors_from(BufReader::new(f), &path.display().to_string())
+    read_priors_with_limits(path, JsonlLimits::default())
+}
+
+/// Reads a `priors.jsonl` file under `limits`; a file larger than
+/// `limits.max_file_bytes` is refused before anything is read.
+pub fn read_priors_with_limits(path: &Path, limits: JsonlLimits) -> Result<Vec<Prior>> {
+    let reader = open_jsonl(path, limits)?;
+    read_priors_limited(reader, &path.display().to_string(), limits)
 }
 
 /// Writes a `priors.jsonl` file.

@@ -53,6 +53,9 @@ pub use enumerate::{
     enumerate_paths, is_dead_end, is_foreign, is_forward_edge, looks_like_ad,
 };
 pub use error::{PriorError, Result};
-pub use jsonl::{read_priors, read_priors_from, write_priors};
+pub use jsonl::{
+    JsonlLimits, JsonlLines, LineError, MAX_JSONL_FILE_BYTES, MAX_JSONL_LINE_BYTES, read_priors,
+    read_priors_from, read_priors_with_limits, write_priors,
+};
 pub use prior::{PRIOR_FORMAT_VERSION, Prior, PriorStep};
 pub use retrieve::{Hit, Retriever, RetrieverConfig, tokenize};

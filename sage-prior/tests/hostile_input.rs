@@ -130,3 +130,114 @@ fn long_strings_are_kept_whole() {
     let read = read_priors_from(text.as_bytes(), ORIGIN).expect("long goal");
     assert_eq!(read[0].goal, goal);
 }
+
+#[test]
+fn lines_over_the_line_limit_are_rejected_at_their_line_without_reading_further() {
+    let good = line(&prior("a", "g"));
+    let limits = sage_prior::JsonlLimits {
+        max_file_bytes: sage_prior::MAX_JSONL_FILE_BYTES,
+        max_line_bytes: good.len(),
+    };
+    let read = |text: &str| {
+        sage_prior::jsonl::read_records_with_limits(
+            text.as_bytes(),
+            ORIGIN,
+            sage_prior::PRIOR_FORMAT_VERSION,
+            limits,
+            sage_prior::jsonl::check_prior,
+        )
+    };
+    // Exactly the limit (with `\n` or `\r\n` after it, or at the end) is read.
+    let b = line(&prior("b", "h"));
+    assert_eq!(
+        read(&format!("{good}\r\n{good}"))
+            .expect("at the limit")
+            .len(),
+        2
+    );
+    // One byte more is refused at its line, naming the file and the limit.
+    let longer = line(&prior("b", "gg"));
+    let msg = read(&format!("{good}\n\n{longer}\n{b}\n"))
+        .expect_err("too long")
+        .to_string();
+    assert!(msg.starts_with(ORIGIN), "{msg}");
+    assert!(
+        msg.contains(&format!(
+            "line 3: line longer than the limit of {} bytes",
+            good.len()
+        )),
+        "{msg}"
+    );
+    // A line break that never comes: the reader stops at the limit.
+    let endless = std::io::Read::chain(good.as_bytes(), std::io::repeat(b' '));
+    let msg = sage_prior::jsonl::read_records_with_limits(
+        std::io::BufReader::new(endless),
+        ORIGIN,
+        sage_prior::PRIOR_FORMAT_VERSION,
+        limits,
+        sage_prior::jsonl::check_prior,
+    )
+    .expect_err("endless line")
+    .to_string();
+    assert!(msg.contains("line 1: line longer than the limit"), "{msg}");
+}
+
+#[test]
+fn files_over_the_file_limit_are_refused_before_reading_or_at_the_line_that_crosses_it() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("priors.jsonl");
+    let good = format!("{}\n", line(&prior("a", "g")));
+    std::fs::write(&path, format!("{good}{}\n", line(&prior("b", "h")))).expect("write");
+    let size = std::fs::metadata(&path).expect("size").len();
+    let limits = |max_file_bytes| sage_prior::JsonlLimits {
+        max_file_bytes,
+        max_line_bytes: sage_prior::MAX_JSONL_LINE_BYTES,
+    };
+    assert_eq!(
+        sage_prior::read_priors_with_limits(&path, limits(size))
+            .expect("at the limit")
+            .len(),
+        2
+    );
+    let msg = sage_prior::read_priors_with_limits(&path, limits(size - 1))
+        .expect_err("over the limit")
+        .to_string();
+    assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+    assert!(
+        msg.contains(&format!(
+            "file is {size} bytes, more than the limit of {}",
+            size - 1
+        )),
+        "{msg}"
+    );
+    // From a reader (no metadata): at the line that crosses the limit.
+    let msg = read_priors_from_limited(format!("{good}{good}").as_bytes(), good.len() as u64);
+    assert!(msg.contains("line 2: file longer than the limit"), "{msg}");
+    // A sparse file one byte over the default limit: refused from its metadata, without
+    // reading gigabytes.
+    let huge = dir.path().join("huge.jsonl");
+    std::fs::File::create(&huge)
+        .and_then(|f| f.set_len(sage_prior::MAX_JSONL_FILE_BYTES + 1))
+        .expect("sparse file");
+    let msg = sage_prior::read_priors(&huge)
+        .expect_err("huge")
+        .to_string();
+    assert!(msg.starts_with(&huge.display().to_string()), "{msg}");
+    assert!(msg.contains("more than the limit"), "{msg}");
+}
+
+fn read_priors_from_limited(bytes: &[u8], max_file_bytes: u64) -> String {
+    sage_prior::jsonl::read_records_with_limits(
+        bytes,
+        ORIGIN,
+        sage_prior::PRIOR_FORMAT_VERSION,
+        sage_prior::JsonlLimits {
+            max_file_bytes,
+            max_line_bytes: sage_prior::MAX_JSONL_LINE_BYTES,
+        },
+        sage_prior::jsonl::check_prior,
+    )
+    .map(|v: Vec<Prior>| v.len())
+    .expect_err("over the limit")
+    .to_string()
+}
