@@ -1,7 +1,7 @@
 //! Prior building and retrieval: enumeration + description throughput, BM25 query
-//! throughput, and (printed before the timings) the retrieval-under-rephrasing figure:
-//! how often a T1-rephrased goal retrieves a prior of its goal first, on 20 generated
-//! apps (target: >= 90%).
+//! throughput, and (printed before the timings) the retrieval-under-rephrasing figures:
+//! how often a T1-rephrased goal ranks its prior first on 20 generated apps, strictly,
+//! tie-aware and at the goal level (target: >= 90%; see docs/priors.md).
 //!
 //! `cargo bench -p sage-benches --bench prior -- --warm-up-time 1 --measurement-time 3`
 
@@ -16,16 +16,13 @@ use sage_prior::{BuildConfig, Retriever, RetrieverConfig, XmlDescriber, build_pr
 fn report_retrieval() {
     let rephraser = RuleRephraser::default();
     let (mut with, mut without) = (RetrievalReport::default(), RetrievalReport::default());
+    let mut per_app = Vec::new();
     for app in 0..20 {
         let g = synthetic_app(app, &SynthConfig::default());
         let priors = build_priors(&g, &XmlDescriber, &BuildConfig::default()).expect("priors");
-        with.merge(&measure_retrieval(
-            &priors,
-            &Retriever::new(&priors),
-            &rephraser,
-            0,
-            5,
-        ));
+        let r = measure_retrieval(&priors, &Retriever::new(&priors), &rephraser, 0, 5);
+        with.merge(&r);
+        per_app.push(r);
         let plain = Retriever::with_config(
             &priors,
             RetrieverConfig {
@@ -37,13 +34,23 @@ fn report_retrieval() {
     }
     for (name, r) in [("BM25 + synonyms", &with), ("plain BM25", &without)] {
         println!(
-            "retrieval under rephrasing, {name}: {} queries, top-1 same goal {:.1}%, top-1 same prior {:.1}%, MRR {:.3}",
+            "retrieval under rephrasing, {name}: {} queries ({} goals), top-1 strict {:.1}%, tie-aware {:.1}%, goal-level {:.1}%, MRR {:.3}",
             r.queries,
-            100.0 * r.top1_rate(),
+            r.goals,
             100.0 * r.top1_exact_rate(),
+            100.0 * r.top1_tied_rate(),
+            100.0 * r.top1_rate(),
             r.mrr
         );
     }
+    let n = per_app.len() as f64;
+    let mean = |f: fn(&RetrievalReport) -> f64| 100.0 * per_app.iter().map(f).sum::<f64>() / n;
+    println!(
+        "retrieval under rephrasing, BM25 + synonyms, mean over 20 apps: strict {:.1}%, tie-aware {:.1}%, goal-level {:.1}% (target >= 90%)",
+        mean(RetrievalReport::top1_exact_rate),
+        mean(RetrievalReport::top1_tied_rate),
+        mean(RetrievalReport::top1_rate)
+    );
 }
 
 fn bench(c: &mut Criterion) {

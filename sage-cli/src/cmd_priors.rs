@@ -3,10 +3,12 @@
 //! `sage-prior` (and the rephraser in `sage-perturb`).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
+use sage_explore::{Policy, SimRunSettings, explore_sim};
 use sage_graph::UiGraph;
 use sage_perturb::{RetrievalReport, RuleRephraser, measure_retrieval};
 use sage_prior::synth::{SynthConfig, synthetic_app};
@@ -114,19 +116,32 @@ pub struct RetrieveArgs {
 #[derive(Debug, Args)]
 #[command(
     long_about = "Measure retrieval under rephrasing on generated apps.\n\n\
-For each of --apps synthetic apps (sage_prior::synth, deterministic in the seed), or each \
---graph file, priors are built and indexed; each prior's goal is reworded by the rule-based rephraser (the T1 stream of --seed) \
-and looked up. Reported: how often the top hit is a prior with that goal (several paths to one \
-endpoint share a goal), how often it is the very same prior, the MRR, with and without synonym \
-folding, and the time taken.",
-    after_help = "Examples:\n  sage priors measure --apps 20 --seed 7 --json\n  \
+For each of --apps synthetic apps (sage_prior::synth, deterministic in the seed), or each of \
+--explore generated simulator apps explored by SAGE (sim:gen:1..=N, 600 steps, seed 1), or each \
+--graph file, priors are built and indexed; each prior's goal is reworded by the rule-based \
+rephraser (the T1 stream of --seed) and looked up among the priors of its app.\n\n\
+Several paths to one endpoint share its goal text, so three figures are reported, per app, \
+pooled over all queries and as the mean over apps:\n  \
+strict      the first hit is the very prior the query came from\n  \
+tie-aware   no prior scores higher than it (competition ranking; priors with identical goals \
+score identically)\n  \
+goal-level  the first hit has the prior's goal\n\
+plus the top-k goal-level rate and the MRR, for BM25 with synonym folding (the default \
+retriever) and plain BM25.",
+    after_help = "Examples:\n  sage priors measure --apps 20\n  \
+sage priors measure --apps 20 --seed 7 --json\n  \
+sage priors measure --explore 20\n  \
 sage priors measure --graph runs/sage7/graph.json --graph runs/sage8/graph.json"
 )]
 pub struct MeasureArgs {
-    /// Number of generated apps.
+    /// Number of generated synthetic apps.
     #[arg(long, default_value_t = 20)]
     apps: u64,
-    /// Run seed (apps use seeds 0..apps; rephrasing uses this).
+    /// Explore this many generated simulator apps (sim:gen:1..=N, SAGE policy, 600 steps,
+    /// seed 1) and measure on their graphs instead of synthetic apps.
+    #[arg(long, value_name = "N", conflicts_with = "graphs")]
+    explore: Option<u64>,
+    /// Run seed (synthetic apps use seeds 0..apps; rephrasing uses this).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Measure on these graph.json files (e.g. explored simulated apps) instead of
@@ -249,24 +264,83 @@ fn retrieve(a: &RetrieveArgs) -> anyhow::Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
+/// Where `sage priors measure` takes its graphs from.
+enum Source<'a> {
+    Synthetic(u64),
+    Explored(u64),
+    File(&'a PathBuf),
+}
+
+impl Source<'_> {
+    fn name(&self) -> String {
+        match self {
+            Source::Synthetic(seed) => format!("synth:{seed}"),
+            Source::Explored(seed) => format!("sim:gen:{seed}"),
+            Source::File(p) => p.display().to_string(),
+        }
+    }
+
+    fn graph(&self) -> anyhow::Result<UiGraph> {
+        match self {
+            Source::Synthetic(seed) => Ok(synthetic_app(*seed, &SynthConfig::default())),
+            Source::Explored(seed) => {
+                let app = sage_explore::generate(*seed, sage_explore::DEFAULT_SCREENS)
+                    .with_context(|| format!("cannot generate sim:gen:{seed}"))?;
+                let settings = SimRunSettings::new(Policy::Sage, 1, 600);
+                let (explorer, _) = explore_sim(
+                    Arc::new(app),
+                    &settings,
+                    None,
+                    None,
+                    &serde_json::Value::Null,
+                    &mut |_| {},
+                )
+                .with_context(|| format!("cannot explore sim:gen:{seed}"))?;
+                Ok(explorer.session().graph.clone())
+            }
+            Source::File(path) => load_graph(path, GraphFormat::Graph),
+        }
+    }
+}
+
+/// The mean over apps of each rate (apps without queries left out).
+fn mean_rates(reports: &[&RetrievalReport]) -> serde_json::Value {
+    let with: Vec<_> = reports.iter().filter(|r| r.queries > 0).collect();
+    let n = with.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&RetrievalReport) -> f64| with.iter().map(|r| f(r)).sum::<f64>() / n;
+    json!({
+        "apps": with.len(),
+        "strict": mean(&RetrievalReport::top1_exact_rate),
+        "strict_ceiling": mean(&RetrievalReport::strict_ceiling),
+        "tie_aware": mean(&RetrievalReport::top1_tied_rate),
+        "goal_level": mean(&RetrievalReport::top1_rate),
+        "top_k": mean(&RetrievalReport::topk_rate),
+        "mrr": mean(&|r| r.mrr),
+    })
+}
+
+fn pct(v: &serde_json::Value, key: &str) -> f64 {
+    100.0 * v[key].as_f64().unwrap_or(0.0)
+}
+
 fn measure(a: &MeasureArgs) -> anyhow::Result<Outcome> {
     let started = Instant::now();
     let rephraser = RuleRephraser::default();
+    let sources: Vec<Source> = if let Some(n) = a.explore {
+        (1..=n).map(Source::Explored).collect()
+    } else if a.graphs.is_empty() {
+        (0..a.apps).map(Source::Synthetic).collect()
+    } else {
+        a.graphs.iter().map(Source::File).collect()
+    };
     let mut with = RetrievalReport::default();
     let mut without = RetrievalReport::default();
-    let sources: Vec<Option<&PathBuf>> = if a.graphs.is_empty() {
-        (0..a.apps).map(|_| None).collect()
-    } else {
-        a.graphs.iter().map(Some).collect()
-    };
-    for (app, source) in sources.iter().enumerate() {
-        let graph = match source {
-            Some(path) => load_graph(path, GraphFormat::Graph)?,
-            None => synthetic_app(app as u64, &SynthConfig::default()),
-        };
+    let mut per_app: Vec<(String, RetrievalReport, RetrievalReport)> = Vec::new();
+    for source in &sources {
+        let graph = source.graph()?;
         let priors = build_priors(&graph, &XmlDescriber, &BuildConfig::default())?;
         let r = Retriever::new(&priors);
-        with.merge(&measure_retrieval(&priors, &r, &rephraser, a.seed, a.k));
+        let w = measure_retrieval(&priors, &r, &rephraser, a.seed, a.k);
         let plain = Retriever::with_config(
             &priors,
             RetrieverConfig {
@@ -274,31 +348,86 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<Outcome> {
                 ..RetrieverConfig::default()
             },
         );
-        without.merge(&measure_retrieval(&priors, &plain, &rephraser, a.seed, a.k));
+        let p = measure_retrieval(&priors, &plain, &rephraser, a.seed, a.k);
+        with.merge(&w);
+        without.merge(&p);
+        per_app.push((source.name(), w, p));
     }
+    let mean_with = mean_rates(&per_app.iter().map(|(_, w, _)| w).collect::<Vec<_>>());
+    let mean_without = mean_rates(&per_app.iter().map(|(_, _, p)| p).collect::<Vec<_>>());
     let secs = started.elapsed().as_secs_f64();
     if a.json {
+        let apps: Vec<_> = per_app
+            .iter()
+            .map(|(name, w, p)| json!({"app": name, "synonyms": w, "plain_bm25": p}))
+            .collect();
         print_json(&json!({
             "apps": sources.len(),
             "seed": a.seed,
+            "per_app": apps,
             "synonyms": with,
+            "synonyms_mean": mean_with,
             "plain_bm25": without,
+            "plain_bm25_mean": mean_without,
             "top1_rate": with.top1_rate(),
+            "top1_tied_rate": with.top1_tied_rate(),
+            "top1_exact_rate": with.top1_exact_rate(),
             "seconds": secs,
         }))?;
     } else {
-        for (name, r) in [("BM25 + synonyms", &with), ("plain BM25", &without)] {
+        println!(
+            "retrieval under rephrasing, BM25 + synonyms (top-1: strict = the same prior, \
+tie-aware = none scores higher, goal-level = a prior of its goal; goals = distinct goal texts)"
+        );
+        println!(
+            "{:<28} {:>7} {:>7} {:>7} {:>9} {:>10} {:>6} {:>6}",
+            "app",
+            "queries",
+            "goals",
+            "strict",
+            "tie-aware",
+            "goal-level",
+            format!("top-{}", a.k),
+            "MRR"
+        );
+        let row = |name: &str, r: &RetrievalReport| {
             println!(
-                "{name:<16} {} queries on {} apps: top-1 same goal {:.1}%, top-1 same prior {:.1}%, top-{} {:.1}%, MRR {:.3}",
+                "{name:<28} {:>7} {:>7} {:>6.1}% {:>8.1}% {:>9.1}% {:>5.1}% {:>6.3}",
                 r.queries,
-                sources.len(),
-                100.0 * r.top1_rate(),
+                r.goals,
                 100.0 * r.top1_exact_rate(),
-                r.k,
-                100.0 * r.topk_same_goal as f64 / r.queries.max(1) as f64,
+                100.0 * r.top1_tied_rate(),
+                100.0 * r.top1_rate(),
+                100.0 * r.topk_rate(),
                 r.mrr
             );
+        };
+        for (name, w, _) in &per_app {
+            row(name, w);
         }
+        row(&format!("pooled ({} apps)", sources.len()), &with);
+        for (label, m) in [
+            ("BM25 + synonyms", &mean_with),
+            ("plain BM25", &mean_without),
+        ] {
+            println!(
+                "{label:<16} mean over {} apps: strict {:.1}% (at most {:.1}%), tie-aware {:.1}%, goal-level {:.1}%, top-{} {:.1}%, MRR {:.3}",
+                m["apps"],
+                pct(m, "strict"),
+                pct(m, "strict_ceiling"),
+                pct(m, "tie_aware"),
+                pct(m, "goal_level"),
+                a.k,
+                pct(m, "top_k"),
+                m["mrr"].as_f64().unwrap_or(0.0)
+            );
+        }
+        println!(
+            "plain BM25       pooled: strict {:.1}%, tie-aware {:.1}%, goal-level {:.1}%",
+            100.0 * without.top1_exact_rate(),
+            100.0 * without.top1_tied_rate(),
+            100.0 * without.top1_rate()
+        );
         println!("({secs:.2}s)");
     }
     Ok(Outcome::Ok)

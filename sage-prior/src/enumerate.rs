@@ -4,6 +4,7 @@ use std::collections::{HashMap, VecDeque};
 
 use petgraph::graph::EdgeIndex;
 use petgraph::visit::EdgeRef;
+use sage_explore::{HeuristicAnnotator, RegionAnnotator};
 use sage_graph::{Action, Region, ScreenId, Target, Transition, UiGraph};
 
 use crate::describe::{Describer, StepText};
@@ -124,6 +125,29 @@ pub fn is_foreign(graph: &UiGraph, id: ScreenId) -> bool {
         .is_some_and(|n| !graph.app.is_empty() && !n.package.is_empty() && n.package != graph.app)
 }
 
+/// Whether a screen is itself a distraction of the app: a promo overlay or an ad
+/// interstitial, i.e. at least half of its clickable controls are in the
+/// [`HeuristicAnnotator`]'s distraction region (ad or promo markers). Like a foreign
+/// screen, it is never on a prior's path: it is not part of any task, and it shows up
+/// only now and then. One banner among the functions of a screen does not make it one.
+pub fn is_distraction_screen(graph: &UiGraph, id: ScreenId) -> bool {
+    let Some(node) = graph.screen(id) else {
+        return false;
+    };
+    let screen = &node.screen;
+    let map = HeuristicAnnotator.annotate(screen, (0, 0));
+    let (mut clickable, mut ads) = (0usize, 0usize);
+    for (i, n) in screen.nodes.iter().enumerate() {
+        if n.flags.clickable {
+            clickable += 1;
+            if map.region(i) == Region::Distraction {
+                ads += 1;
+            }
+        }
+    }
+    ads > 0 && ads * 2 >= clickable
+}
+
 /// Whether a transition may be a step of a prior: a forward action (not Back/Home, a
 /// Launch only from the entry screen), not a self-loop, not on a distraction control.
 pub fn is_forward_edge(graph: &UiGraph, from: ScreenId, to: ScreenId, t: &Transition) -> bool {
@@ -144,7 +168,8 @@ pub fn is_forward_edge(graph: &UiGraph, from: ScreenId, to: ScreenId, t: &Transi
 /// prefixes (the k-shortest-paths label-setting scheme). Because the search is
 /// breadth-first, the prefixes kept for a screen are its shortest ones. Each prefix
 /// extends along forward edges ([`is_forward_edge`]) to screens not already on it (no
-/// cycles), never into a dead end ([`is_dead_end`]) or another app ([`is_foreign`]), and
+/// cycles), never into a dead end ([`is_dead_end`]), another app ([`is_foreign`]) or a
+/// promo overlay ([`is_distraction_screen`]), and
 /// with at most one edge per target screen (parallel edges would give the same screen
 /// sequence twice, so paths are deduplicated by construction).
 ///
@@ -174,7 +199,7 @@ pub fn enumerate_paths(graph: &UiGraph, config: &EnumerateConfig) -> Result<Vec<
     let usable: Vec<bool> = (0..n)
         .map(|i| {
             let id = ScreenId(i as u32);
-            !is_dead_end(graph, id) && !is_foreign(graph, id)
+            !is_dead_end(graph, id) && !is_foreign(graph, id) && !is_distraction_screen(graph, id)
         })
         .collect();
     // Forward out-edges per screen, in edge order, one per target screen.

@@ -50,7 +50,8 @@ pub use colorbench::{ColorBenchStats, import_colorbench, read_colorbench};
 pub use describe::{Describer, StepText, XmlDescriber, humanise_activity};
 pub use enumerate::{
     BuildConfig, EnumerateConfig, GraphPath, StepCache, build_priors, describe_step,
-    enumerate_paths, is_dead_end, is_foreign, is_forward_edge, looks_like_ad,
+    enumerate_paths, is_dead_end, is_distraction_screen, is_foreign, is_forward_edge,
+    looks_like_ad,
 };
 pub use error::{PriorError, Result};
 pub use jsonl::{

@@ -18,6 +18,11 @@ pub struct RetrieverConfig {
     /// How many times the goal's terms count relative to the step texts' (default 3):
     /// a query is a goal, so goal words are the strongest evidence.
     pub goal_weight: u32,
+    /// Give priors with the same goal text the same score, the best among them, and
+    /// return them together in file order (default true). Several paths to one endpoint
+    /// share its goal: a goal query cannot tell them apart, and their step texts, which
+    /// differ, would otherwise order them by chance.
+    pub group_goals: bool,
 }
 
 impl Default for RetrieverConfig {
@@ -27,6 +32,7 @@ impl Default for RetrieverConfig {
             b: 0.75,
             synonyms: true,
             goal_weight: 3,
+            group_goals: true,
         }
     }
 }
@@ -38,7 +44,8 @@ pub struct Hit {
     pub index: usize,
     /// Its id.
     pub id: String,
-    /// BM25 score (higher is better).
+    /// BM25 score (higher is better); with [`RetrieverConfig::group_goals`], the best
+    /// score among the priors with this prior's goal.
     pub score: f64,
 }
 
@@ -105,6 +112,8 @@ pub struct Retriever {
     avg_len: f64,
     /// term -> (doc, term frequency), docs ascending.
     postings: HashMap<String, Vec<(u32, u32)>>,
+    /// doc -> the first doc with the same goal text (its goal group).
+    group_of: Vec<u32>,
 }
 
 impl Retriever {
@@ -128,8 +137,12 @@ impl Retriever {
             doc_len: Vec::with_capacity(priors.len()),
             avg_len: 0.0,
             postings: HashMap::new(),
+            group_of: Vec::with_capacity(priors.len()),
         };
+        let mut first_of_goal: HashMap<&str, u32> = HashMap::new();
         for (d, p) in priors.iter().enumerate() {
+            r.group_of
+                .push(*first_of_goal.entry(p.goal.as_str()).or_insert(d as u32));
             let mut tf: HashMap<String, u32> = HashMap::new();
             let mut len = 0u32;
             for t in r.terms(&p.goal) {
@@ -166,14 +179,15 @@ impl Retriever {
         self.ids.is_empty()
     }
 
-    /// The `k` best priors for `goal`, best first (ties by index). Priors sharing no term
-    /// with the goal are not returned.
+    /// The BM25 score of every indexed prior for `goal`, in index order (0 for a prior
+    /// that shares no term with it). With [`RetrieverConfig::group_goals`], priors with
+    /// the same goal text get the same score: the best among them.
     ///
     /// # Complexity
-    /// O(sum of the posting-list lengths of the query terms + n log k).
-    pub fn search(&self, goal: &str, k: usize) -> Vec<Hit> {
-        let n = self.ids.len() as f64;
-        let mut scores: HashMap<u32, f64> = HashMap::new();
+    /// O(n + sum of the posting-list lengths of the query terms).
+    pub fn scores(&self, goal: &str) -> Vec<f64> {
+        let n = self.ids.len();
+        let mut scores = vec![0.0f64; n];
         let mut terms = self.terms(goal);
         terms.sort_unstable();
         terms.dedup();
@@ -182,17 +196,62 @@ impl Retriever {
                 continue;
             };
             let df = list.len() as f64;
-            let idf = ((n - df + 0.5) / (df + 0.5) + 1.0).ln();
+            let idf = ((n as f64 - df + 0.5) / (df + 0.5) + 1.0).ln();
             for &(d, tf) in list {
                 let tf = f64::from(tf);
                 let norm = self.config.k1
                     * (1.0 - self.config.b
                         + self.config.b * self.doc_len[d as usize] / self.avg_len);
-                *scores.entry(d).or_insert(0.0) += idf * tf * (self.config.k1 + 1.0) / (tf + norm);
+                scores[d as usize] += idf * tf * (self.config.k1 + 1.0) / (tf + norm);
             }
         }
-        let mut hits: Vec<(u32, f64)> = scores.into_iter().collect();
-        hits.sort_unstable_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        if self.config.group_goals {
+            // A group's first doc comes before its other members, so one pass collects
+            // each group's best into its first doc and a second hands it out.
+            for d in 0..n {
+                let g = self.group_of[d] as usize;
+                if g != d {
+                    scores[g] = scores[g].max(scores[d]);
+                }
+            }
+            for d in 0..n {
+                let g = self.group_of[d] as usize;
+                if g != d {
+                    scores[d] = scores[g];
+                }
+            }
+        }
+        scores
+    }
+
+    /// The `k` best priors for `goal`, best first; equal scores in index order, with
+    /// [`RetrieverConfig::group_goals`] the priors of one goal together (in index
+    /// order: the shortest path first, as [`crate::build_priors`] writes them). Priors
+    /// sharing no term with the goal are not returned.
+    ///
+    /// # Complexity
+    /// O(n + sum of the posting-list lengths of the query terms + m log m) for the m
+    /// priors with a positive score.
+    pub fn search(&self, goal: &str, k: usize) -> Vec<Hit> {
+        let scores = self.scores(goal);
+        let mut hits: Vec<(u32, f64)> = scores
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s > 0.0)
+            .map(|(d, s)| (d as u32, *s))
+            .collect();
+        let group = |d: u32| {
+            if self.config.group_goals {
+                self.group_of[d as usize]
+            } else {
+                d
+            }
+        };
+        hits.sort_unstable_by(|a, b| {
+            b.1.total_cmp(&a.1)
+                .then(group(a.0).cmp(&group(b.0)))
+                .then(a.0.cmp(&b.0))
+        });
         hits.truncate(k);
         hits.into_iter()
             .map(|(d, score)| Hit {
@@ -201,6 +260,12 @@ impl Retriever {
                 score,
             })
             .collect()
+    }
+
+    /// Index of the first prior with the same goal text as prior `index` (itself when
+    /// it is the first, or out of range).
+    pub fn goal_group(&self, index: usize) -> usize {
+        self.group_of.get(index).map_or(index, |g| *g as usize)
     }
 }
 
@@ -223,6 +288,36 @@ mod tests {
             tokenize("打开设置"),
             ["打", "开", "打开", "设", "开设", "置", "设置"]
         );
+    }
+
+    #[test]
+    fn priors_of_one_goal_score_alike_and_come_together_in_file_order() {
+        let p = |id: &str, goal: &str, text: &str| {
+            let mut p = Prior::new(id.into(), goal.into(), vec![], "app".into(), "g".into());
+            p.text = text.into();
+            p
+        };
+        let priors = [
+            p("x", "Open Display in Settings", "display"),
+            p("a0", "Open Dark mode in Display", "short"),
+            p("a1", "Open Dark mode in Display", "dark dark mode night mode"),
+        ];
+        let r = Retriever::new(&priors);
+        let hits = r.search("night mode", 3);
+        let ids: Vec<_> = hits.iter().map(|h| h.id.as_str()).collect();
+        assert_eq!(ids, ["a0", "a1"]);
+        assert_eq!(hits[0].score, hits[1].score);
+        assert_eq!((r.goal_group(2), r.goal_group(0), r.goal_group(9)), (1, 0, 9));
+        let ungrouped = Retriever::with_config(
+            &priors,
+            RetrieverConfig {
+                group_goals: false,
+                ..RetrieverConfig::default()
+            },
+        );
+        let hits = ungrouped.search("night mode", 3);
+        assert_eq!(hits[0].id, "a1", "its step text has more of the query's words");
+        assert!(hits[0].score > hits[1].score);
     }
 
     #[test]

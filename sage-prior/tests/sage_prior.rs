@@ -3,8 +3,12 @@
 
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use proptest::prelude::*;
+use sage_explore::{
+    DEFAULT_SCREENS, Policy, Section, SimApp, SimRunSettings, TextContent, explore_sim, generate,
+};
 use sage_graph::{Action, Region, ScreenId, UiGraph};
 use sage_prior::synth::{SynthConfig, synthetic_app};
 use sage_prior::{
@@ -143,6 +147,122 @@ fn describer_names_screens_from_toolbar_and_goals_from_endpoints() {
         sage_prior::XmlDescriber::toolbar_title(&g.screen(g.root.unwrap()).unwrap().screen)
             .unwrap();
     assert!(first.steps[0].pre.contains(&root_title));
+}
+
+/// Short resource-ids whose texts the simulator changes between visits or between
+/// the items of a list (the truth, read from the app model): feed cards and their ads,
+/// counters, clocks and the item content of detail pages.
+fn dynamic_ids(app: &SimApp) -> HashSet<String> {
+    let mut ids = HashSet::new();
+    for screen in &app.screens {
+        for section in &screen.sections {
+            match section {
+                Section::List {
+                    item,
+                    feed: true,
+                    ads_every,
+                    ..
+                } => {
+                    ids.insert(item.id.clone());
+                    if *ads_every > 0 {
+                        ids.insert("ad_card".to_string());
+                    }
+                }
+                Section::Text { id, content, .. } if *content != TextContent::Static => {
+                    ids.insert(id.clone());
+                    if *content == TextContent::Item {
+                        ids.insert("detail_header".to_string());
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    ids
+}
+
+/// Every text shown under a node with one of `ids` on the screens of `graph`.
+fn texts_under(graph: &UiGraph, ids: &HashSet<String>) -> HashSet<String> {
+    let mut out = HashSet::new();
+    for (_, node) in graph.screens() {
+        let screen = &node.screen;
+        for (i, n) in screen.nodes.iter().enumerate() {
+            let short = n.resource_id.rsplit('/').next().unwrap_or("");
+            if !ids.contains(short) {
+                continue;
+            }
+            let mut stack = vec![i];
+            while let Some(j) = stack.pop() {
+                let m = &screen.nodes[j];
+                let t = m.text.trim();
+                if t.chars().count() >= 4 {
+                    out.insert(t.to_string());
+                }
+                stack.extend(m.children.iter().map(|c| *c as usize));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn goals_on_explored_simulated_apps_never_name_dynamic_content() {
+    for seed in 1..=3 {
+        let app = Arc::new(generate(seed, DEFAULT_SCREENS).unwrap());
+        let settings = SimRunSettings::new(Policy::Sage, 1, 600);
+        let (explorer, _) = explore_sim(
+            Arc::clone(&app),
+            &settings,
+            None,
+            None,
+            &serde_json::Value::Null,
+            &mut |_| {},
+        )
+        .unwrap();
+        let graph = &explorer.session().graph;
+        let dynamic = texts_under(graph, &dynamic_ids(&app));
+        assert!(
+            dynamic.len() >= 10,
+            "app {seed}: the explored screens show feed items and counters ({dynamic:?})"
+        );
+        let priors = build_priors(graph, &XmlDescriber, &BuildConfig::default()).unwrap();
+        assert!(priors.len() >= 50, "app {seed}: {} priors", priors.len());
+        assert_eq!(
+            priors,
+            build_priors(graph, &XmlDescriber, &BuildConfig::default()).unwrap(),
+            "deterministic"
+        );
+        // A goal through a detail template still names it (its toolbar title).
+        assert!(
+            priors.iter().any(|p| {
+                let end = p.steps.last().unwrap();
+                let t = graph.petgraph()[petgraph::graph::EdgeIndex::new(end.edge as usize)].region;
+                t == Some(Region::Homogeneous)
+            }),
+            "app {seed}: some prior ends on a list item"
+        );
+        for p in &priors {
+            for d in &dynamic {
+                assert!(
+                    !p.goal.contains(d.as_str()),
+                    "app {seed}: goal {:?} of {} names the dynamic text {d:?}",
+                    p.goal,
+                    p.id
+                );
+            }
+            for step in &p.steps {
+                for d in &dynamic {
+                    assert!(
+                        !step.pre.contains(d.as_str()) && !step.post.contains(d.as_str()),
+                        "app {seed}: screen name in {:?} / {:?} of {} is the dynamic text {d:?}",
+                        step.pre,
+                        step.post,
+                        p.id
+                    );
+                }
+            }
+        }
+    }
 }
 
 #[test]
