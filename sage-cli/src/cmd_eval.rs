@@ -12,6 +12,8 @@ use sage_eval::{
 
 use crate::util::{Outcome, print_json, progress};
 
+mod suite;
+
 /// Arguments of `sage eval`.
 #[derive(Debug, clap::Args)]
 #[command(
@@ -26,7 +28,8 @@ app version with priors from a graph explored on an older version.",
 sage eval agent --agent gated --test data/test/test_samples.jsonl --out gated.jsonl\n  \
 sage eval offline --test data/test/test_samples.jsonl --pred gated.jsonl --out reports/gated\n  \
 sage eval compare --test data/test/test_samples.jsonl --pred gated.jsonl --pred blind.jsonl --json\n  \
-sage eval online --app app_v2.json --graph graph_v1.json --agent gated --tasks 50 --seed 1"
+sage eval online --app app_v2.json --graph graph_v1.json --agent gated --tasks 50 --seed 1\n  \
+sage eval online-suite --apps 10 --steps 600 --tasks 50 --seed 1"
 )]
 pub struct EvalArgs {
     #[command(subcommand)]
@@ -46,6 +49,9 @@ enum EvalCommand {
     /// Evaluate an agent online on a simulated app v2 with priors from a graph explored
     /// on v1: success rate per prior condition and the gain over no prior.
     Online(OnlineArgs),
+    /// The online table on many generated apps: explore each v1, drift it into v2, run
+    /// the agents under every condition, and pool the tasks of all apps with intervals.
+    OnlineSuite(suite::OnlineSuiteArgs),
 }
 
 /// An agent named on the command line. All `--agent` values are parsed here, in one
@@ -304,6 +310,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<Outcome> {
         EvalCommand::Compare(a) => run_compare(&a),
         EvalCommand::Matrix(a) => run_matrix(&a),
         EvalCommand::Online(a) => run_online(&a),
+        EvalCommand::OnlineSuite(a) => suite::run(&a),
     }
 }
 

@@ -263,6 +263,21 @@ pub fn evaluate_online<D: Describer + ?Sized>(
             progress(episodes.len(), total);
         }
     }
+    Ok(summarise(
+        agent_name,
+        *cfg,
+        tasks.into_iter().map(|(t, _)| t).collect(),
+        episodes,
+    ))
+}
+
+/// Success, gains and their intervals over `episodes`.
+fn summarise(
+    agent: String,
+    config: OnlineConfig,
+    tasks: Vec<OnlineTask>,
+    episodes: Vec<Episode>,
+) -> OnlineReport {
     let scores: Vec<StepScore> = episodes
         .iter()
         .map(|e| StepScore {
@@ -283,18 +298,58 @@ pub fn evaluate_online<D: Describer + ?Sized>(
             .filter(|(c, _)| c.as_str() != RETRIEVED)
             .map(|(_, v)| *v),
     );
-    let intervals = (cfg.bootstrap.b > 0).then(|| delta_intervals(&scores, &cfg.bootstrap));
-    Ok(OnlineReport {
+    let intervals = (config.bootstrap.b > 0).then(|| delta_intervals(&scores, &config.bootstrap));
+    OnlineReport {
         format_version: ONLINE_FORMAT_VERSION,
-        agent: agent_name,
-        config: *cfg,
-        tasks: tasks.into_iter().map(|(t, _)| t).collect(),
+        agent,
+        config,
+        tasks,
         success: m.accuracy,
         gain: m.delta,
         avg_gain,
         intervals,
         episodes,
-    })
+    }
+}
+
+impl OnlineReport {
+    /// One report over the episodes of several runs of one agent (on several apps):
+    /// task ids are prefixed with their run's name (`"gen:3/..."`) so that tasks of
+    /// different apps stay apart, then success, gains and intervals are computed over
+    /// all of them as if they were one run (the bootstrap resamples the pooled tasks).
+    /// `config` is the pooled report's own (its `tasks` is the pooled task count).
+    ///
+    /// # Errors
+    /// [`EvalError::Invalid`] when `runs` is empty or the runs are of different agents.
+    pub fn pool(runs: &[(String, OnlineReport)], bootstrap: BootstrapConfig) -> Result<Self> {
+        let Some((_, first)) = runs.first() else {
+            return Err(EvalError::Invalid("no online run to pool".into()));
+        };
+        if let Some((name, r)) = runs.iter().find(|(_, r)| r.agent != first.agent) {
+            return Err(EvalError::Invalid(format!(
+                "run `{name}` is of agent `{}`, not `{}`: pool one agent at a time",
+                r.agent, first.agent
+            )));
+        }
+        let mut tasks = Vec::new();
+        let mut episodes = Vec::new();
+        for (name, r) in runs {
+            tasks.extend(r.tasks.iter().map(|t| OnlineTask {
+                id: format!("{name}/{}", t.id),
+                ..t.clone()
+            }));
+            episodes.extend(r.episodes.iter().map(|e| Episode {
+                task: format!("{name}/{}", e.task),
+                ..e.clone()
+            }));
+        }
+        let config = OnlineConfig {
+            tasks: tasks.len(),
+            bootstrap,
+            ..first.config
+        };
+        Ok(summarise(first.agent.clone(), config, tasks, episodes))
+    }
 }
 
 fn device_err(e: &sage_explore::DeviceError) -> EvalError {
@@ -509,5 +564,76 @@ impl OnlineReport {
             .collect();
         let _ = writeln!(s, "| {} | {} |", self.agent, cells.join(" | "));
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(task: &str, condition: &str, success: bool) -> Episode {
+        Episode {
+            task: task.into(),
+            condition: condition.into(),
+            success,
+            terminated: success,
+            steps: 3,
+            unparsed: 0,
+            end: String::new(),
+        }
+    }
+
+    fn run(agent: &str, episodes: Vec<Episode>) -> OnlineReport {
+        let mut ids: Vec<String> = episodes.iter().map(|e| e.task.clone()).collect();
+        ids.dedup();
+        let tasks = ids
+            .into_iter()
+            .map(|id| OnlineTask {
+                id,
+                goal: "g".into(),
+                target: "t".into(),
+            })
+            .collect();
+        summarise(agent.into(), OnlineConfig::default(), tasks, episodes)
+    }
+
+    #[test]
+    fn pooling_keeps_apps_apart_and_weighs_every_task_once() {
+        // App a: 2 tasks; none 1/2, other 0/2. App b: 1 task with the same id as a's
+        // first; none 0/1, other 1/1. Pooled: none 1/3, other 1/3, gain 0; without the
+        // prefixes the two `t1` tasks would fold into one.
+        let a = run(
+            "blind-follow",
+            vec![
+                ep("t1", "none", true),
+                ep("t1", "other", false),
+                ep("t2", "none", false),
+                ep("t2", "other", false),
+            ],
+        );
+        let b = run(
+            "blind-follow",
+            vec![ep("t1", "none", false), ep("t1", "other", true)],
+        );
+        assert!((a.gain["other"] + 0.5).abs() < 1e-12);
+        assert!((b.gain["other"] - 1.0).abs() < 1e-12);
+        let boot = BootstrapConfig {
+            b: 0,
+            ..BootstrapConfig::default()
+        };
+        let p = OnlineReport::pool(&[("a".into(), a.clone()), ("b".into(), b)], boot).unwrap();
+        assert_eq!(p.tasks.len(), 3);
+        assert_eq!(p.config.tasks, 3);
+        assert_eq!(p.episodes.len(), 6);
+        assert!((p.success["none"] - 1.0 / 3.0).abs() < 1e-12);
+        assert!((p.success["other"] - 1.0 / 3.0).abs() < 1e-12);
+        assert!(p.gain["other"].abs() < 1e-12);
+        assert!(p.intervals.is_none());
+        assert!(p.tasks.iter().any(|t| t.id == "b/t1"));
+        // Another agent's run is refused, naming it.
+        let g = run("gated", vec![ep("t1", "none", true)]);
+        let err = OnlineReport::pool(&[("a".into(), a), ("c".into(), g)], boot).unwrap_err();
+        assert!(err.to_string().contains("run `c`"), "{err}");
+        assert!(OnlineReport::pool(&[], boot).is_err());
     }
 }

@@ -814,3 +814,80 @@ fn online_evaluation_on_a_drifted_generated_app() {
     // Same inputs and seed, same report.
     assert_eq!(gated, run(true));
 }
+
+/// A bottom bar of tabs (the first selected) and a drawer button, 1080 px wide.
+fn tab_bar_xml(tabs: &[&str]) -> String {
+    let mut s = String::from(
+        "<?xml version='1.0' encoding='UTF-8' standalone='yes' ?><hierarchy rotation=\"0\">\
+         <node index=\"0\" text=\"\" resource-id=\"\" class=\"android.widget.FrameLayout\" package=\"com.example\" \
+         content-desc=\"\" clickable=\"false\" enabled=\"true\" bounds=\"[0,0][1080,2400]\">",
+    );
+    let w = 1080 / tabs.len() as i32;
+    for (i, t) in tabs.iter().enumerate() {
+        let left = w * i as i32;
+        let _ = write!(
+            s,
+            "<node index=\"{i}\" text=\"\" resource-id=\"com.example:id/tab{i}\" class=\"android.widget.FrameLayout\" \
+             package=\"com.example\" content-desc=\"{t}\" clickable=\"true\" enabled=\"true\" selected=\"{}\" \
+             bounds=\"[{left},2200][{},2400]\"/>",
+            i == 0,
+            left + w
+        );
+    }
+    s.push_str("</node></hierarchy>");
+    s
+}
+
+fn no_prior_action(tabs: &[&str], goal: &str) -> String {
+    let xml = tab_bar_xml(tabs);
+    let screen = sage_graph::Screen::parse(&xml, "tabs.xml").unwrap();
+    let input = ModelInput {
+        goal: goal.into(),
+        history: vec![],
+        prior: None,
+        screen: screen_ref("tabs.xml"),
+        coords: CoordSystem::Abs,
+    };
+    let r = ReferenceAgent::NoPrior
+        .build(&[])
+        .respond(&input, &screen)
+        .unwrap();
+    let line = r.lines().find(|l| l.starts_with("Action: ")).unwrap();
+    line.trim_start_matches("Action: ").to_string()
+}
+
+#[test]
+fn no_prior_goes_where_apps_keep_things_when_nothing_names_the_goal() {
+    let goal = "Open Cookies in Downloads";
+    // Settings first, then the profile hub, then a menu; never the tab already shown.
+    assert_eq!(
+        no_prior_action(
+            &[
+                "Home",
+                "Explore",
+                "Open navigation drawer",
+                "Profile",
+                "Settings"
+            ],
+            goal
+        ),
+        "tap \"Settings\""
+    );
+    assert_eq!(
+        no_prior_action(&["Home", "Explore", "Open navigation drawer", "Me"], goal),
+        "tap \"Me\""
+    );
+    assert_eq!(
+        no_prior_action(&["Home", "Explore", "More"], goal),
+        "tap \"More\""
+    );
+    assert_eq!(
+        no_prior_action(&["Home", "Explore", "Library"], goal),
+        "tap \"Explore\""
+    );
+    // A control that names the goal still wins.
+    assert_eq!(
+        no_prior_action(&["Home", "Downloads", "Settings"], goal),
+        "tap \"Downloads\""
+    );
+}

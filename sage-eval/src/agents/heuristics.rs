@@ -100,6 +100,8 @@ pub(crate) struct Control {
     pub bounds: Bounds,
     pub editable: bool,
     pub scrollable: bool,
+    /// Selected (the tab or item already shown).
+    pub selected: bool,
 }
 
 /// The actionable controls of a screen: clickable, long-clickable, checkable, editable
@@ -129,6 +131,7 @@ pub(crate) fn controls(screen: &Screen) -> Vec<Control> {
             bounds: n.bounds,
             editable,
             scrollable: f.scrollable,
+            selected: f.selected,
         });
     }
     out
@@ -152,6 +155,24 @@ fn descendant_texts(screen: &Screen, root: usize) -> Vec<String> {
         stack.extend(n.children.iter().rev().copied());
     }
     out
+}
+
+/// How likely a control is to lead towards a goal that nothing on screen names, by
+/// what most apps do (an agent's general knowledge, not this app's): settings first,
+/// then the profile / account hub, then a menu or drawer. 0 for anything else, and for
+/// controls that close or go back.
+pub(crate) fn hub_rank(c: &Control) -> u8 {
+    let words: Vec<&str> = c.key.split(' ').collect();
+    let has = |w: &str| words.contains(&w);
+    if has("close") || has("back") || has("up") || has("cancel") {
+        0
+    } else if has("setting") || c.key.contains("设置") {
+        3
+    } else if has("profile") || c.key.contains("我的") {
+        2
+    } else {
+        u8::from(has("menu") || has("more") || has("drawer"))
+    }
 }
 
 /// What a prior step (or a history entry) asks for.

@@ -296,12 +296,24 @@ fn no_prior_choice(input: &ModelInput, ctrls: &[Control]) -> Choice {
         _ if !input.history.is_empty() && last_score > 0.0 => stop_choice(
             "Nothing on this screen serves the goal better than the last action did.".into(),
         ),
-        Some((_, c)) => tap_choice(
-            input,
-            c,
-            false,
-            format!("Nothing matches the goal; trying \"{}\".", c.label),
-        ),
+        Some((_, first)) => {
+            // Nothing names the goal: go where apps usually keep things (settings, the
+            // profile, a menu), never to the tab already shown.
+            let c = ctrls
+                .iter()
+                .filter(|c| {
+                    !c.key.is_empty() && !used.contains(&c.key) && !c.editable && !c.selected
+                })
+                // The first in screen order among the best ranked.
+                .min_by_key(|c| std::cmp::Reverse(heuristics::hub_rank(c)))
+                .unwrap_or(first);
+            tap_choice(
+                input,
+                c,
+                false,
+                format!("Nothing matches the goal; trying \"{}\".", c.label),
+            )
+        }
         None => stop_choice("Nothing on this screen can be used.".into()),
     }
 }
