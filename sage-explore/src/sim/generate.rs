@@ -352,14 +352,7 @@ impl Gen {
             },
         ];
         let title = noun.to_string();
-        self.add(
-            id,
-            activity,
-            &title,
-            ScreenKind::Full,
-            &container,
-            sections,
-        )
+        self.add(id, activity, &title, ScreenKind::Full, &container, sections)
     }
 
     /// A leaf page: settings toggles, a form, a confirmation or choice dialog, or text.
