@@ -168,7 +168,9 @@ pub fn is_forward_edge(graph: &UiGraph, from: ScreenId, to: ScreenId, t: &Transi
 /// prefixes (the k-shortest-paths label-setting scheme). Because the search is
 /// breadth-first, the prefixes kept for a screen are its shortest ones. Each prefix
 /// extends along forward edges ([`is_forward_edge`]) to screens not already on it (no
-/// cycles), never into a dead end ([`is_dead_end`]), another app ([`is_foreign`]) or a
+/// cycles) and not reachable in one step from an earlier screen of it (no detours: the
+/// paths are chordless, so several paths to one endpoint are different routes, not one
+/// route with a tour through the tabs on the way), never into a dead end ([`is_dead_end`]), another app ([`is_foreign`]) or a
 /// promo overlay ([`is_distraction_screen`]), and
 /// with at most one edge per target screen (parallel edges would give the same screen
 /// sequence twice, so paths are deduplicated by construction).
@@ -215,6 +217,12 @@ pub fn enumerate_paths(graph: &UiGraph, config: &EnumerateConfig) -> Result<Vec<
         let mut seen = std::collections::HashSet::new();
         list.retain(|(_, to)| seen.insert(*to));
     }
+    // One-step reachability, for the no-detour rule.
+    let direct: std::collections::HashSet<(u32, u32)> = forward
+        .iter()
+        .enumerate()
+        .flat_map(|(a, list)| list.iter().map(move |(_, b)| (a as u32, *b)))
+        .collect();
 
     struct Entry {
         screen: u32,
@@ -259,18 +267,19 @@ pub fn enumerate_paths(graph: &UiGraph, config: &EnumerateConfig) -> Result<Vec<
             if pops[w as usize] >= cap {
                 continue;
             }
-            // No cycles: w must not be on the prefix already.
+            // No cycles: w must not be on the prefix already. No detours: no screen
+            // before v may reach w in one step (that shorter route is a path of its own).
             let mut cur = x;
-            let mut on_path = false;
+            let mut rejected = false;
             while cur != NONE {
                 let e = &entries[cur as usize];
-                if e.screen == w {
-                    on_path = true;
+                if e.screen == w || (cur != x && direct.contains(&(e.screen, w))) {
+                    rejected = true;
                     break;
                 }
                 cur = e.parent;
             }
-            if on_path {
+            if rejected {
                 continue;
             }
             entries.push(Entry {

@@ -63,6 +63,19 @@ fn check_paths(g: &UiGraph, cfg: &EnumerateConfig) -> usize {
         for s in &p.screens {
             assert!(!sage_prior::is_foreign(g, *s) && !sage_prior::is_dead_end(g, *s));
         }
+        // No detours: no screen reaches a later one of the path, past the next, by a
+        // forward edge.
+        for (i, a) in p.screens.iter().enumerate() {
+            for b in p.screens.iter().skip(i + 2) {
+                assert!(
+                    !g.outgoing(*a)
+                        .into_iter()
+                        .any(|(to, t)| to == *b && sage_prior::is_forward_edge(g, *a, to, t)),
+                    "path {:?} has a shortcut {a:?} -> {b:?}",
+                    p.screens
+                );
+            }
+        }
         assert!(
             seen.insert(p.screens.clone()),
             "deduplicated by screen sequence"
