@@ -245,7 +245,13 @@ fn collect_dumps(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
                 std::fs::read_dir(&d).with_context(|| format!("cannot list {}", d.display()))?;
             for e in rd.flatten() {
                 let q = e.path();
-                if q.is_dir() {
+                // The entry's type comes with the listing; follow symlinks only.
+                let is_dir = match e.file_type() {
+                    Ok(t) if t.is_symlink() => q.is_dir(),
+                    Ok(t) => t.is_dir(),
+                    Err(_) => q.is_dir(),
+                };
+                if is_dir {
                     stack.push(q);
                 } else if q
                     .extension()
@@ -262,48 +268,109 @@ fn collect_dumps(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-fn parse_file(p: &Path) -> Result<(String, ControlPathSet), String> {
-    let too_big = std::fs::metadata(p).map_or(true, |m| {
-        m.len() > sage_graph::ParseLimits::default().max_bytes as u64
-    });
-    if too_big {
+/// One worker's reusable state: the read buffer and the scanner's buffers.
+#[derive(Default)]
+struct ParseState {
+    buf: Vec<u8>,
+    scanner: sage_graph::PathScanner,
+}
+
+/// Reads and scans one dump into (package, P(s)), reusing `st`'s buffers.
+fn parse_file(p: &Path, st: &mut ParseState) -> Result<(String, ControlPathSet), String> {
+    use std::io::Read as _;
+    let limit = sage_graph::ParseLimits::default().max_bytes as u64;
+    let file = std::fs::File::open(p);
+    let len = file
+        .as_ref()
+        .ok()
+        .and_then(|f| f.metadata().ok())
+        .map(|m| m.len());
+    let (Ok(file), Some(len)) = (file, len.filter(|l| *l <= limit)) else {
         // Unreadable or over the size limit: the full reader explains which.
         let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
         return Ok((screen.package().to_string(), screen.control_paths()));
-    }
-    let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
-    let text = String::from_utf8_lossy(&bytes);
-    sage_graph::package_and_paths(&text, &p.display().to_string()).map_err(|e| e.to_string())
+    };
+    st.buf.clear();
+    st.buf.reserve(len as usize + 1);
+    // `take` keeps a file that grows while being read within the limit.
+    file.take(limit + 1)
+        .read_to_end(&mut st.buf)
+        .map_err(|e| format!("{}: {e}", p.display()))?;
+    st.scanner
+        .scan(&st.buf, &p.display().to_string())
+        .map_err(|e| e.to_string())
 }
+
+/// Files per pipeline step: large enough to spread over the cores, small enough that
+/// grouping one chunk overlaps with parsing the next.
+const DEDUP_CHUNK: usize = 256;
 
 fn run_dedup(a: &DedupArgs) -> anyhow::Result<Outcome> {
     let files = collect_dumps(&a.paths)?;
     let start = Instant::now();
-    let bar = progress(files.len() as u64, "parsing");
-    let parsed: Vec<Result<(String, ControlPathSet), String>> = files
-        .par_iter()
-        .map(|p| {
-            let r = parse_file(p);
-            bar.inc(1);
-            r
-        })
-        .collect();
-    bar.finish_and_clear();
-    let mut ok: Vec<(usize, &str, &ControlPathSet)> = Vec::new();
-    let mut errors = Vec::new();
-    for (i, r) in parsed.iter().enumerate() {
-        match r {
-            Ok((pkg, set)) => ok.push((i, pkg, set)),
-            Err(e) => errors.push((i, e.clone())),
-        }
+    let bar = progress(files.len() as u64, "deduplicating");
+    // A pipeline over chunks of files: the pool parses chunk k + 1 (one read buffer and
+    // scanner per worker) while one task groups chunk k in file order, so the answer is
+    // that of a sequential run.
+    let mut deduper = ScreenDeduper::xml_only(a.tau);
+    let mut group_of: Vec<Option<u32>> = Vec::with_capacity(files.len());
+    let mut errors: Vec<(usize, String)> = Vec::new();
+    let parse_chunk = |k: usize| -> Vec<Result<(String, ControlPathSet), String>> {
+        let lo = (k * DEDUP_CHUNK).min(files.len());
+        let hi = ((k + 1) * DEDUP_CHUNK).min(files.len());
+        files[lo..hi]
+            .par_iter()
+            .map_init(ParseState::default, |st, p| parse_file(p, st))
+            .collect()
+    };
+    let chunks = files.len().div_ceil(DEDUP_CHUNK);
+    let mut current = parse_chunk(0);
+    for k in 0..chunks {
+        let (next, ()) = rayon::join(
+            || {
+                if k + 1 < chunks {
+                    parse_chunk(k + 1)
+                } else {
+                    Vec::new()
+                }
+            },
+            || {
+                for (off, r) in current.drain(..).enumerate() {
+                    let i = k * DEDUP_CHUNK + off;
+                    match r {
+                        Ok((package, paths)) => {
+                            let obs = sage_graph::Observed {
+                                paths: &paths,
+                                screenshot: None,
+                                package: &package,
+                                activity: None,
+                            };
+                            // The XML-only judge never fails, so neither does observe.
+                            let g = deduper.observe(&obs).ok().map(|o| o.id().0);
+                            group_of.push(g);
+                        }
+                        Err(e) => {
+                            group_of.push(None);
+                            errors.push((i, e));
+                        }
+                    }
+                }
+            },
+        );
+        current = next;
+        bar.inc(DEDUP_CHUNK.min(files.len() - k * DEDUP_CHUNK) as u64);
     }
-    let sets: Vec<(&str, &ControlPathSet)> = ok.iter().map(|(_, p, s)| (*p, *s)).collect();
-    let group_of = sage_graph::group_xml_only(a.tau, &sets);
+    bar.finish_and_clear();
+    let ok: Vec<(usize, u32)> = group_of
+        .iter()
+        .enumerate()
+        .filter_map(|(i, g)| g.map(|g| (i, g)))
+        .collect();
     let seconds = start.elapsed().as_secs_f64();
-    let ngroups = group_of.iter().map(|g| g.0 as usize + 1).max().unwrap_or(0);
+    let ngroups = ok.iter().map(|(_, g)| *g as usize + 1).max().unwrap_or(0);
     let mut groups: Vec<Vec<String>> = vec![Vec::new(); ngroups];
-    for ((i, _, _), g) in ok.iter().zip(&group_of) {
-        groups[g.0 as usize].push(files[*i].display().to_string());
+    for (i, g) in &ok {
+        groups[*g as usize].push(files[*i].display().to_string());
     }
     if a.json {
         print_json(&json!({

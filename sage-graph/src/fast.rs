@@ -147,6 +147,10 @@ impl PathScanner {
             let self_closing;
             loop {
                 let before = j;
+                // Usually one space; any XML whitespace is allowed.
+                if b.get(j) == Some(&b' ') {
+                    j += 1;
+                }
                 while j < b.len() && b[j].is_ascii_whitespace() {
                     j += 1;
                 }
@@ -169,8 +173,8 @@ impl PathScanner {
                 // Usually the name uiautomator writes next: a comparison, not a scan.
                 let expected = KNOWN.get(guess).copied().unwrap_or(b"");
                 let (ae, k) = if !expected.is_empty()
-                    && b[an..].starts_with(expected)
                     && b.get(an + expected.len()) == Some(&b'=')
+                    && starts_with(&b[an..], expected)
                 {
                     (an + expected.len(), Some(guess))
                 } else {
@@ -347,6 +351,11 @@ const CLASS: usize = 3;
 const PACKAGE: usize = 4;
 const BOUNDS: usize = 16;
 
+/// `hay.starts_with(pat)` for short `pat`, without a call to `memcmp`.
+fn starts_with(hay: &[u8], pat: &[u8]) -> bool {
+    hay.len() >= pat.len() && hay.iter().zip(pat).all(|(a, b)| a == b)
+}
+
 /// The end of the plain name starting at `s` (`[A-Za-z_][A-Za-z0-9._-]*`); `None` when
 /// there is none. Names with `:` (namespaces) or non-ASCII letters are not plain.
 fn name_end(b: &[u8], s: usize) -> Option<usize> {
@@ -367,9 +376,20 @@ fn name_end(b: &[u8], s: usize) -> Option<usize> {
 
 /// The position of the quote `q` closing the value starting at `vs`, and whether the
 /// value has entity references; `None` when the value has `<`, a bad entity or no end.
+#[inline]
 fn value_end(b: &[u8], vs: usize, q: u8) -> Option<(usize, bool)> {
     let mut k = vs;
     let mut amp = false;
+    // Most values are short ("false", "0", ""): a plain loop beats the vector search's
+    // set-up for the first bytes.
+    for (off, &c) in b.get(vs..)?.iter().take(16).enumerate() {
+        if c == q {
+            return Some((vs + off, false));
+        }
+        if c == b'<' || c == b'&' {
+            break;
+        }
+    }
     loop {
         let at = k + memchr3(q, b'<', b'&', &b[k..])?;
         match b[at] {
@@ -445,11 +465,14 @@ fn text_ok(t: &[u8]) -> bool {
 fn has_non_xml_char(b: &[u8]) -> bool {
     // Branch-free per chunk so that the compiler vectorises the scan.
     for chunk in b.chunks(64) {
-        let mut bad = false;
+        let mut bad = 0u8;
         for &c in chunk {
-            bad |= c < 0x20 && c != b'\t' && c != b'\n' && c != b'\r';
+            bad |= u8::from(c < 0x20)
+                & u8::from(c != b'\t')
+                & u8::from(c != b'\n')
+                & u8::from(c != b'\r');
         }
-        if bad {
+        if bad != 0 {
             return true;
         }
     }
@@ -465,19 +488,17 @@ fn plain_bounds(v: &[u8]) -> bool {
             if v.get(k) == Some(&b'-') {
                 k += 1;
             }
-            let d = v[k.min(v.len())..]
-                .iter()
-                .take_while(|c| c.is_ascii_digit())
-                .count();
-            if d == 0 || d > 9 {
+            let s = k;
+            while k < v.len() && v[k].is_ascii_digit() {
+                k += 1;
+            }
+            if k == s || k - s > 9 {
                 return false;
             }
-            k += d;
-        } else {
-            if v.get(k) != Some(&part) {
-                return false;
-            }
+        } else if v.get(k) == Some(&part) {
             k += 1;
+        } else {
+            return false;
         }
     }
     k == v.len()
