@@ -24,6 +24,11 @@ pub enum DeviceError {
     /// Worth retrying: a dump failed, a command timed out, the device is busy.
     #[error("transient device error: {0}")]
     Transient(String),
+    /// The device is not reachable for now (adb: `device offline`, `device 'X' not
+    /// found`): the request never reached it, so nothing was done on it. Worth waiting
+    /// for and retrying; an action refused this way is not a device action.
+    #[error("device unreachable: {0}")]
+    Offline(String),
     /// Not worth retrying: the device is gone or the app cannot be started.
     #[error("fatal device error: {0}")]
     Fatal(String),
@@ -32,7 +37,12 @@ pub enum DeviceError {
 impl DeviceError {
     /// Whether a retry may help.
     pub fn is_transient(&self) -> bool {
-        matches!(self, DeviceError::Transient(_))
+        matches!(self, DeviceError::Transient(_) | DeviceError::Offline(_))
+    }
+
+    /// Whether the request never reached the device ([`DeviceError::Offline`]).
+    pub fn is_offline(&self) -> bool {
+        matches!(self, DeviceError::Offline(_))
     }
 }
 

@@ -92,8 +92,10 @@ pub struct Frontier {
     pub outcomes: BTreeMap<String, Vec<Option<ScreenId>>>,
 }
 
-/// Most times one candidate is performed when it keeps leaving the app.
-const MAX_ATTEMPTS: u8 = 3;
+/// Most times one candidate is performed when it keeps leaving the app. Twice: a
+/// third try pays a replay to the screen for a control that left the app twice (more
+/// tries measured worse under every fault at 10%: `sage explore faults`).
+const MAX_ATTEMPTS: u8 = 2;
 
 /// Most candidates kept per screen (a bound against endless feeds).
 const MAX_CANDIDATES: usize = 256;
@@ -228,26 +230,11 @@ impl SageExplorer {
         self.state.frontiers.entry(id.0).or_default().merge(fresh);
     }
 
-    fn has_work(&self, id: ScreenId, root: Option<ScreenId>) -> bool {
+    fn has_work(&self, id: ScreenId) -> bool {
         match self.state.frontiers.get(&id.0) {
             // Seen in passing but never refreshed: worth a visit.
             None => true,
-            Some(f) => f
-                .next(&self.state.budgets, self.nav_tried_for(id, root))
-                .is_some(),
-        }
-    }
-
-    /// The navigation controls `id` skips because they were tried elsewhere: none on
-    /// the root (the entry screen tries each of its own tabs, so that the graph holds the
-    /// direct edges from the entry that priors and agents start with, not only a tour
-    /// through the tabs in the order they were first met).
-    fn nav_tried_for(&self, id: ScreenId, root: Option<ScreenId>) -> &BTreeSet<String> {
-        static NONE: BTreeSet<String> = BTreeSet::new();
-        if root == Some(id) {
-            &NONE
-        } else {
-            &self.state.nav_tried
+            Some(f) => f.next(&self.state.budgets, &self.state.nav_tried).is_some(),
         }
     }
 
@@ -266,7 +253,7 @@ impl SageExplorer {
         let mut seen = BTreeSet::from([from]);
         let mut queue = VecDeque::from([from]);
         while let Some(u) = queue.pop_front() {
-            if u != from && self.has_work(u, graph.root) {
+            if u != from && self.has_work(u) {
                 let mut path = Vec::new();
                 let mut cur = u;
                 while cur != from {
@@ -325,7 +312,7 @@ impl SageExplorer {
             .state
             .frontiers
             .get(&id.0)
-            .and_then(|f| f.next(&self.state.budgets, self.nav_tried_for(id, s.graph.root)));
+            .and_then(|f| f.next(&self.state.budgets, &self.state.nav_tried));
         if let Some(ci) = next {
             let f = self.state.frontiers.entry(id.0).or_default();
             let cand = f.candidates[ci].clone();
@@ -360,8 +347,9 @@ impl SageExplorer {
                 Some(_) => self.state.stack.push(id),
                 None => {
                     // The app crashed, froze or was left: the control may not have been
-                    // reached at all. Give it another chance (twice at most).
-                    if cand.attempts < MAX_ATTEMPTS - 1 {
+                    // reached at all. Give it another chance (MAX_ATTEMPTS performs in
+                    // all).
+                    if cand.attempts < MAX_ATTEMPTS {
                         let f = self.state.frontiers.entry(id.0).or_default();
                         if let Some(c) = f.candidates.iter_mut().find(|c| c.key == cand.key) {
                             c.tried = false;
@@ -373,8 +361,7 @@ impl SageExplorer {
                             self.state.nav_tried.remove(&cand.key);
                         }
                     }
-                    self.state.stack.clear();
-                    return Ok(s.recover(dev)?.is_some());
+                    return self.recover_in_place(s, dev, id);
                 }
             }
             return Ok(true);
@@ -455,10 +442,10 @@ impl SageExplorer {
         dev: &mut dyn Device,
         id: ScreenId,
     ) -> ExploreResult<bool> {
-        let (expected, action) = self.state.route.remove(0);
+        let (expected, edge) = self.state.route.remove(0);
         let action = s
             .current_screen()
-            .map_or_else(|| action.clone(), |sc| reaim(sc, &action));
+            .map_or_else(|| edge.clone(), |sc| reaim(sc, &edge));
         s.state.stats.replays += 1;
         let Some(l) = s.act(dev, &action, None, "replay")? else {
             return Ok(false);
@@ -469,25 +456,85 @@ impl SageExplorer {
                 self.state.stack.push(id);
                 self.state.route_from = Some(to);
             }
-            other => {
-                // Only an in-app landing elsewhere says the edge is unreliable; a crash
-                // or a foreign screen says nothing about it.
-                if other.is_some() {
-                    *self
-                        .state
-                        .edge_failures
-                        .entry(edge_key(id, expected, &action))
-                        .or_insert(0) += 1;
-                }
+            Some(_) => {
+                // An in-app landing elsewhere says the edge is unreliable.
+                *self
+                    .state
+                    .edge_failures
+                    .entry(edge_key(id, expected, &action))
+                    .or_insert(0) += 1;
                 s.log(Event::Unexpected {
                     expected,
                     landed: l.here.clone(),
                 });
                 self.state.stack.clear();
                 self.state.route.clear();
-                if other.is_none() {
-                    return Ok(s.recover(dev)?.is_some());
+            }
+            None => {
+                // A crash, a dialog or a dump that failed says nothing about the edge.
+                // When the run gets back without a restart, on the screen the edge left
+                // or on the one it leads to, the route (and the walk-down stack) still
+                // hold: go on from there instead of planning anew.
+                s.log(Event::Unexpected {
+                    expected,
+                    landed: l.here.clone(),
+                });
+                let rest = std::mem::take(&mut self.state.route);
+                let mut stack = std::mem::take(&mut self.state.stack);
+                let restarts = s.state.stats.restarts;
+                if s.recover(dev)?.is_none() {
+                    return Ok(false);
                 }
+                if s.state.stats.restarts == restarts {
+                    match s.here().screen() {
+                        Some(to) if to == expected => {
+                            stack.push(id);
+                            self.state.stack = stack;
+                            self.state.route = rest;
+                            self.state.route_from = Some(to);
+                        }
+                        Some(to) if to == id => {
+                            self.state.stack = stack;
+                            self.state.route =
+                                std::iter::once((expected, edge)).chain(rest).collect();
+                            self.state.route_from = Some(id);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    /// Recovers after a move from `id` that left the app or lost the position (a crash,
+    /// an ANR dialog, a dump that kept failing). When the run gets back into the app
+    /// without a restart, the app's back stack is what it was: the walk-down stack is
+    /// kept, as after an ordinary move to where the device now is. Returns `false` when
+    /// the budget is spent.
+    fn recover_in_place(
+        &mut self,
+        s: &mut Session,
+        dev: &mut dyn Device,
+        id: ScreenId,
+    ) -> ExploreResult<bool> {
+        let mut stack = std::mem::take(&mut self.state.stack);
+        let restarts = s.state.stats.restarts;
+        if s.recover(dev)?.is_none() {
+            return Ok(false);
+        }
+        if s.state.stats.restarts == restarts {
+            match s.here().screen() {
+                Some(to) if to == id => self.state.stack = stack,
+                Some(to) => {
+                    if let Some(at) = stack.iter().rposition(|x| *x == to) {
+                        stack.truncate(at);
+                    } else {
+                        stack.push(id);
+                    }
+                    self.state.stack = stack;
+                }
+                None => {}
             }
         }
         Ok(true)

@@ -17,7 +17,9 @@ use crate::device::{Device, DeviceError};
 /// Settings of one run that every policy shares.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunConfig {
-    /// Step budget: every device action (tap, swipe, BACK, restart, replay) is a step.
+    /// Step budget: every device action (tap, swipe, BACK, restart, replay) is a step,
+    /// each attempt of one included; observations (dump retries, waits for an
+    /// unreachable device) and requests the device never got are not.
     pub budget: u64,
     /// How many times a failed dump is retried before the screen counts as unknown.
     /// Retries are not device actions and cost no step.
@@ -248,6 +250,11 @@ impl std::fmt::Debug for Session {
     }
 }
 
+/// How many times one observation, action or restart waits for a device that reports
+/// itself unreachable ([`DeviceError::Offline`]) before that counts as an ordinary
+/// failure. Waiting is an observation, not a device action: it costs no step.
+pub const OFFLINE_WAITS: u32 = 16;
+
 /// Labels of system dialog buttons that return to the app, best first: an "isn't
 /// responding" dialog's Wait, a permission dialog's Allow.
 const SYSTEM_DIALOG_BUTTONS: &[&str] = &[
@@ -374,9 +381,12 @@ impl Session {
     }
 
     /// Observes the device (retrying transient failures, at no step cost), dedups the
-    /// dump into the graph and updates [`Session::here`].
+    /// dump into the graph and updates [`Session::here`]. A failed or timed-out dump is
+    /// retried [`RunConfig::observe_retries`] times; an unreachable device is waited for
+    /// up to [`OFFLINE_WAITS`] times besides.
     pub fn observe(&mut self, dev: &mut dyn Device) -> ExploreResult<Landing> {
         let mut failures = 0u32;
+        let mut waits = 0u32;
         let obs = loop {
             match dev.observe() {
                 Ok(o) => break Some(o),
@@ -386,6 +396,10 @@ impl Session {
                         call: "observe".into(),
                         error: e.to_string(),
                     });
+                    if e.is_offline() && waits < OFFLINE_WAITS {
+                        waits += 1;
+                        continue;
+                    }
                     failures += 1;
                     if failures > self.state.config.observe_retries {
                         break None;
@@ -407,7 +421,7 @@ impl Session {
                 new: false,
             });
         };
-        if failures > 0 {
+        if failures + waits > 0 {
             self.state.stats.faults_recovered += 1;
             self.log(Event::Recovered {
                 what: "dump failure".into(),
@@ -578,9 +592,11 @@ impl Session {
     ///
     /// A transient failure of the action is followed by an observation: if the screen
     /// changed the action counts as done (a timeout after the tap), otherwise it is
-    /// attempted again. [`Session::observe`] re-takes a dump that is byte-identical to
-    /// the one before the action, or whose package disagrees with the focused window
-    /// (a stale dump), at no step cost.
+    /// attempted again. An action the device never got (it was unreachable,
+    /// [`DeviceError::Offline`]) costs no step: the device is waited for (observed) and
+    /// the action performed again, up to [`OFFLINE_WAITS`] times. [`Session::observe`]
+    /// re-takes a dump that is byte-identical to the one before the action, or whose
+    /// package disagrees with the focused window (a stale dump), at no step cost.
     pub fn act(
         &mut self,
         dev: &mut dyn Device,
@@ -594,7 +610,31 @@ impl Session {
         let from = self.state.here.screen();
         let before_xml = self.last_xml.clone();
         let mut attempts = 0u32;
+        let mut waits = 0u32;
         let landing = loop {
+            let result = dev.perform(action);
+            if let Err(e) = &result {
+                if e.is_offline() && waits < OFFLINE_WAITS {
+                    // The device never got the action: no step. Wait for it to come
+                    // back (an observation) and try again from where it is.
+                    waits += 1;
+                    self.state.stats.transient_errors += 1;
+                    self.log(Event::Retry {
+                        call: "perform".into(),
+                        error: e.to_string(),
+                    });
+                    let l = self.observe(dev)?;
+                    if !matches!(l.here, Here::Unknown) && l.here.screen() != from {
+                        // Elsewhere although nothing was done: where it is, no transition.
+                        if matches!(l.here, Here::Outside { .. }) {
+                            self.state.stats.left_app += 1;
+                        }
+                        self.push_curve();
+                        return Ok(Some(l));
+                    }
+                    continue;
+                }
+            }
             self.state.stats.steps += 1;
             attempts += 1;
             self.log(Event::Act {
@@ -603,7 +643,7 @@ impl Session {
                 region,
                 purpose: purpose.to_string(),
             });
-            match dev.perform(action) {
+            match result {
                 Ok(()) => {
                     self.acted = true;
                     break self.observe(dev)?;
@@ -662,8 +702,12 @@ impl Session {
         }
     }
 
-    /// Force-stops and starts the app (one step per attempt) and observes. Transient
-    /// failures are attempted again, each attempt a step; a device that stays
+    /// Force-stops and starts the app (one step per attempt) and observes. After a
+    /// transient failure the device is observed first (a timed-out start may have
+    /// happened): the app in the foreground on another screen than before counts as
+    /// started; otherwise the start is attempted again, each attempt a step. A start the
+    /// device never got (it was unreachable) costs no step: the device is waited for and
+    /// the start tried again, up to [`OFFLINE_WAITS`] times. A device that stays
     /// unreachable leaves the position unknown (the caller tries again while budget
     /// lasts). Returns `None` when the budget is spent.
     pub fn restart(
@@ -672,9 +716,26 @@ impl Session {
         reason: &str,
     ) -> ExploreResult<Option<Landing>> {
         let mut tries = 0;
+        let mut waits = 0u32;
+        let before = self.state.here.screen();
+        let before_xml = self.last_xml.clone();
         loop {
             if self.remaining() == 0 {
                 return Ok(None);
+            }
+            let result = dev.restart_app();
+            if let Err(e) = &result {
+                if e.is_offline() && waits < OFFLINE_WAITS {
+                    // Never reached the device: no step; wait for it and start again.
+                    waits += 1;
+                    self.state.stats.transient_errors += 1;
+                    self.log(Event::Retry {
+                        call: "restart".into(),
+                        error: e.to_string(),
+                    });
+                    self.observe(dev)?;
+                    continue;
+                }
             }
             self.state.stats.steps += 1;
             self.state.stats.restarts += 1;
@@ -682,7 +743,7 @@ impl Session {
                 reason: reason.to_string(),
             });
             self.acted = true;
-            match dev.restart_app() {
+            match result {
                 Ok(()) => {
                     let l = self.observe(dev)?;
                     if tries > 0 && l.here.screen().is_some() {
@@ -701,14 +762,20 @@ impl Session {
                         call: "restart".into(),
                         error: e.to_string(),
                     });
+                    let l = self.observe(dev)?;
+                    if l.here.screen().is_some()
+                        && (before.is_none() || self.last_xml != before_xml)
+                    {
+                        self.state.stats.faults_recovered += 1;
+                        self.log(Event::Recovered {
+                            what: "restart error".into(),
+                        });
+                        self.push_curve();
+                        return Ok(Some(l));
+                    }
                     self.push_curve();
                     if tries > self.state.config.action_retries + 2 {
-                        self.state.here = Here::Unknown;
-                        self.current = None;
-                        return Ok(Some(Landing {
-                            here: Here::Unknown,
-                            new: false,
-                        }));
+                        return Ok(Some(l));
                     }
                 }
                 Err(e) => return Err(self.fatal(e)),
@@ -742,8 +809,13 @@ impl Session {
                 }
                 Here::Unknown => {
                     // A dump that failed every retry: look once more before restarting.
+                    // Outside the app (an "isn't responding" dialog, a foreign screen)
+                    // is handled by the next turn of the loop: a restart would throw
+                    // away the app's position for nothing.
                     let l = self.observe(dev)?;
-                    if l.here.screen().is_none() && self.restart(dev, "no usable dump")?.is_none() {
+                    if matches!(l.here, Here::Unknown)
+                        && self.restart(dev, "no usable dump")?.is_none()
+                    {
                         return Ok(None);
                     }
                 }

@@ -381,14 +381,14 @@ impl SimDevice {
     fn disconnect_check(&mut self) -> Result<(), DeviceError> {
         if self.disconnected > 0 {
             self.disconnected -= 1;
-            return Err(DeviceError::Transient(
+            return Err(DeviceError::Offline(
                 "adb: device offline (disconnected)".into(),
             ));
         }
         if self.roll(FaultKind::Disconnect) {
             self.counters.bump(FaultKind::Disconnect);
             self.disconnected = self.rng.random_range(1..=4);
-            return Err(DeviceError::Transient(
+            return Err(DeviceError::Offline(
                 "adb: device 'emulator-5554' not found (disconnected)".into(),
             ));
         }

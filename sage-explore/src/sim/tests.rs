@@ -704,10 +704,11 @@ fn specific_fault_behaviours() {
     let mut dev = dev.with_faults(FaultConfig::none());
     assert!(tap_label(&mut dev, "Wait"));
     assert_eq!(truth(&dev), "profile");
-    // Disconnect: transient errors for a few calls, then back.
+    // Disconnect: "device offline" errors for a few calls, then back.
     let mut dev =
         started(Realism::all()).with_faults(FaultConfig::none().with(FaultKind::Disconnect, 1.0));
-    assert!(dev.observe().unwrap_err().is_transient());
+    let e = dev.observe().unwrap_err();
+    assert!(e.is_transient() && e.is_offline(), "{e}");
     let mut dev = dev.with_faults(FaultConfig::none());
     let mut failures = 0;
     while dev.observe().is_err() {

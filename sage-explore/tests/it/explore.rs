@@ -175,8 +175,11 @@ fn faults_are_survived() {
     assert!(f.faults_injected > 0);
     assert!(f.faults_recovered > 0);
     assert!(f.all_edges_executed);
+    // Issue 9: within 15% of the fault-free coverage with every fault at 10% (this app
+    // reached 69% before the session stopped charging refused actions and waited for
+    // reconnects without restarting; 89% after).
     assert!(
-        f.truth_screens_visited as f64 >= 0.7 * base.truth_screens_visited as f64,
+        f.truth_screens_visited as f64 >= 0.85 * base.truth_screens_visited as f64,
         "faults {} vs fault-free {}",
         f.truth_screens_visited,
         base.truth_screens_visited
@@ -327,4 +330,77 @@ fn resume_after_kill_minus_nine_at_random_moments() {
     .unwrap();
     assert_eq!(r.steps, s.steps);
     check_run_folder(d.path());
+}
+
+/// A simulated device that refuses its next `offline` calls as unreachable, as adb does
+/// for a device that dropped off the bus.
+struct Unreachable {
+    inner: sage_explore::SimDevice,
+    offline: u32,
+}
+
+impl Unreachable {
+    fn refuse(&mut self) -> Result<(), sage_explore::DeviceError> {
+        if self.offline == 0 {
+            return Ok(());
+        }
+        self.offline -= 1;
+        Err(sage_explore::DeviceError::Offline("device offline".into()))
+    }
+}
+
+impl sage_explore::Device for Unreachable {
+    fn app_package(&self) -> &str {
+        self.inner.app_package()
+    }
+    fn screen_size(&self) -> (u32, u32) {
+        self.inner.screen_size()
+    }
+    fn observe(&mut self) -> Result<sage_explore::Observation, sage_explore::DeviceError> {
+        self.refuse()?;
+        self.inner.observe()
+    }
+    fn perform(&mut self, action: &Action) -> Result<(), sage_explore::DeviceError> {
+        self.refuse()?;
+        self.inner.perform(action)
+    }
+    fn restart_app(&mut self) -> Result<(), sage_explore::DeviceError> {
+        self.refuse()?;
+        self.inner.restart_app()
+    }
+}
+
+#[test]
+fn requests_an_unreachable_device_never_got_cost_no_step() {
+    use sage_explore::{Device, OFFLINE_WAITS, RunConfig, Session};
+    let a = app(2);
+    let mut dev = Unreachable {
+        inner: sage_explore::SimDevice::shared(Arc::clone(&a), 1),
+        offline: 0,
+    };
+    let dedup = sage_graph::ScreenDeduper::new(
+        sage_graph::DedupConfig::default(),
+        Box::new(sage_graph::AlwaysSame),
+    );
+    let mut s = Session::new(dev.app_package(), RunConfig::with_budget(100), dedup);
+    // A start refused three times, then waited for through three more refused dumps:
+    // one step, and the app is up.
+    dev.offline = 6;
+    let l = s.restart(&mut dev, "start").unwrap().unwrap();
+    assert_eq!(s.steps(), 1);
+    assert!(!matches!(l.here, sage_explore::Here::Unknown));
+    // A BACK refused twice, then done: one step.
+    dev.offline = 2;
+    s.act(&mut dev, &Action::Back, None, "back")
+        .unwrap()
+        .unwrap();
+    assert_eq!(s.steps(), 2);
+    // Refused for longer than the session waits: the refusals past OFFLINE_WAITS are
+    // ordinary failed attempts, each a step, and the call still returns.
+    dev.offline = 10 * OFFLINE_WAITS;
+    s.act(&mut dev, &Action::Back, None, "back")
+        .unwrap()
+        .unwrap();
+    assert!(s.steps() > 2, "steps {}", s.steps());
+    assert!(s.steps() <= 2 + 1 + u64::from(RunConfig::with_budget(1).action_retries));
 }
