@@ -230,11 +230,26 @@ impl SageExplorer {
         self.state.frontiers.entry(id.0).or_default().merge(fresh);
     }
 
-    fn has_work(&self, id: ScreenId) -> bool {
+    fn has_work(&self, id: ScreenId, root: Option<ScreenId>) -> bool {
         match self.state.frontiers.get(&id.0) {
             // Seen in passing but never refreshed: worth a visit.
             None => true,
-            Some(f) => f.next(&self.state.budgets, &self.state.nav_tried).is_some(),
+            Some(f) => f
+                .next(&self.state.budgets, self.nav_tried_for(id, root))
+                .is_some(),
+        }
+    }
+
+    /// The navigation controls `id` skips because they were tried elsewhere: none on
+    /// the root (the entry screen tries each of its own tabs, so that the graph holds the
+    /// direct edges from the entry that priors and agents start with, not only a tour
+    /// through the tabs in the order they were first met).
+    fn nav_tried_for(&self, id: ScreenId, root: Option<ScreenId>) -> &BTreeSet<String> {
+        static NONE: BTreeSet<String> = BTreeSet::new();
+        if root == Some(id) {
+            &NONE
+        } else {
+            &self.state.nav_tried
         }
     }
 
@@ -253,7 +268,7 @@ impl SageExplorer {
         let mut seen = BTreeSet::from([from]);
         let mut queue = VecDeque::from([from]);
         while let Some(u) = queue.pop_front() {
-            if u != from && self.has_work(u) {
+            if u != from && self.has_work(u, graph.root) {
                 let mut path = Vec::new();
                 let mut cur = u;
                 while cur != from {
@@ -312,7 +327,7 @@ impl SageExplorer {
             .state
             .frontiers
             .get(&id.0)
-            .and_then(|f| f.next(&self.state.budgets, &self.state.nav_tried));
+            .and_then(|f| f.next(&self.state.budgets, self.nav_tried_for(id, s.graph.root)));
         if let Some(ci) = next {
             let f = self.state.frontiers.entry(id.0).or_default();
             let cand = f.candidates[ci].clone();
