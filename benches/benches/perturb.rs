@@ -135,6 +135,12 @@ fn bench_with<M: Measurement>(c: &mut Criterion<M>, clock: &str) {
         let perturber =
             Perturber::new(&graph, &priors, PerturbConfig::default()).expect("perturber");
         let weights = Weights::default();
+        let steps: usize = priors.iter().map(|p| p.steps.len()).sum();
+        eprintln!(
+            "{name}: {} priors, mean {:.2} steps",
+            priors.len(),
+            steps as f64 / priors.len().max(1) as f64
+        );
         let mut group = c.benchmark_group(format!("perturb-{clock}/{name}"));
         group.throughput(Throughput::Elements(priors.len() as u64));
         group.bench_function("mixture", |b| {

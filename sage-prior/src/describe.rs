@@ -563,7 +563,11 @@ mod tests {
         assert_eq!(XmlDescriber::toolbar_title(&s).as_deref(), Some("Discover"));
         let no_toolbar = xml.replace("p:id/toolbar", "p:id/header");
         let s = Screen::parse(&no_toolbar, "<memory>").unwrap();
-        assert_eq!(XmlDescriber::toolbar_title(&s), None, "item titles are content");
+        assert_eq!(
+            XmlDescriber::toolbar_title(&s),
+            None,
+            "item titles are content"
+        );
         assert_eq!(
             XmlDescriber::top_text(&s, &content_nodes(&s)).as_deref(),
             Some("Discover")
@@ -572,7 +576,12 @@ mod tests {
 
     #[test]
     fn title_ids_are_words_not_substrings() {
-        for id in ["p:id/title", "p:id/alertTitle", "toolbar_title", "title_text"] {
+        for id in [
+            "p:id/title",
+            "p:id/alertTitle",
+            "toolbar_title",
+            "title_text",
+        ] {
             assert!(is_title_id(id), "{id}");
         }
         for id in ["p:id/subtitle", "p:id/entitled", ""] {

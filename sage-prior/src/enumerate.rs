@@ -170,10 +170,11 @@ pub fn is_forward_edge(graph: &UiGraph, from: ScreenId, to: ScreenId, t: &Transi
 /// extends along forward edges ([`is_forward_edge`]) to screens not already on it (no
 /// cycles) and not reachable in one step from an earlier screen of it (no detours: the
 /// paths are chordless, so several paths to one endpoint are different routes, not one
-/// route with a tour through the tabs on the way), never into a dead end ([`is_dead_end`]), another app ([`is_foreign`]) or a
-/// promo overlay ([`is_distraction_screen`]), and
-/// with at most one edge per target screen (parallel edges would give the same screen
-/// sequence twice, so paths are deduplicated by construction).
+/// route with a tour through the tabs on the way), never into a dead end
+/// ([`is_dead_end`]), another app ([`is_foreign`]) or a promo overlay
+/// ([`is_distraction_screen`]), and with at most one edge per target screen (parallel
+/// edges would give the same screen sequence twice, so paths are deduplicated by
+/// construction).
 ///
 /// A popped prefix is emitted as a path when its last screen is a *functional endpoint*:
 /// not the entry screen, reached by an edge that is not a pure navigation step

@@ -300,14 +300,21 @@ mod tests {
         let priors = [
             p("x", "Open Display in Settings", "display"),
             p("a0", "Open Dark mode in Display", "short"),
-            p("a1", "Open Dark mode in Display", "dark dark mode night mode"),
+            p(
+                "a1",
+                "Open Dark mode in Display",
+                "dark dark mode night mode",
+            ),
         ];
         let r = Retriever::new(&priors);
         let hits = r.search("night mode", 3);
         let ids: Vec<_> = hits.iter().map(|h| h.id.as_str()).collect();
         assert_eq!(ids, ["a0", "a1"]);
         assert_eq!(hits[0].score, hits[1].score);
-        assert_eq!((r.goal_group(2), r.goal_group(0), r.goal_group(9)), (1, 0, 9));
+        assert_eq!(
+            (r.goal_group(2), r.goal_group(0), r.goal_group(9)),
+            (1, 0, 9)
+        );
         let ungrouped = Retriever::with_config(
             &priors,
             RetrieverConfig {
@@ -316,7 +323,10 @@ mod tests {
             },
         );
         let hits = ungrouped.search("night mode", 3);
-        assert_eq!(hits[0].id, "a1", "its step text has more of the query's words");
+        assert_eq!(
+            hits[0].id, "a1",
+            "its step text has more of the query's words"
+        );
         assert!(hits[0].score > hits[1].score);
     }
 
