@@ -325,6 +325,16 @@ impl ShardedMap {
     fn get(&self, key: u64) -> Option<u32> {
         self.shards[(key & 0xff) as usize].get(key)
     }
+    /// Loads the home slot of `key` (key and value), to bring it into cache.
+    fn touch(&self, key: u64) -> u64 {
+        let shard = &self.shards[(key & 0xff) as usize];
+        let cap = shard.keys.len();
+        if cap == 0 {
+            return 0;
+        }
+        let i = TokenMap::home(key, cap);
+        shard.keys[i] ^ u64::from(shard.vals[i])
+    }
     fn insert(&mut self, key: u64, val: u32) {
         self.shards[(key & 0xff) as usize].insert(key, val);
     }
@@ -342,8 +352,72 @@ const FROZEN_BASE: u32 = 1 << 31;
 
 /// No posting.
 const NONE: u32 = u32::MAX;
-/// Two or more postings: they are in `more_postings`.
-const MULTI: u32 = u32::MAX - 1;
+/// A `first_posting` value with this bit set is `LIST | i`: the token is in two or more
+/// prefixes, listed in `lists[i]`. Without it, the value is the one entry.
+const LIST: u32 = 1 << 31;
+
+/// Lists longer than this are kept as runs of one set size each.
+const SMALL_LIST: usize = 48;
+
+/// The (size, entry) postings of a token in two or more prefixes.
+#[derive(Clone, Debug)]
+enum PostingList {
+    /// Sorted by (size, entry); an insert moves the tail, which is short.
+    Small(Vec<(u32, u32)>),
+    /// Runs of one set size, by size ascending, each holding its entries in ascending
+    /// order: an insert (always the newest, highest entry) is a push onto its run, however
+    /// long the list (the common paths of a much-visited app have thousands of postings).
+    Runs(Vec<(u32, Vec<u32>)>),
+}
+
+impl PostingList {
+    fn insert(&mut self, m: u32, e: u32) {
+        match self {
+            PostingList::Small(list) => {
+                let at = list.partition_point(|x| *x <= (m, e));
+                list.insert(at, (m, e));
+                if list.len() > SMALL_LIST {
+                    *self = PostingList::Runs(Self::runs_of(list));
+                }
+            }
+            PostingList::Runs(runs) => {
+                let at = runs.partition_point(|(size, _)| *size < m);
+                match runs.get_mut(at) {
+                    Some((size, run)) if *size == m => {
+                        let pos = run.partition_point(|x| *x < e);
+                        run.insert(pos, e);
+                    }
+                    _ => runs.insert(at, (m, vec![e])),
+                }
+            }
+        }
+    }
+
+    /// Sorted (size, entry) pairs as runs.
+    fn runs_of(list: &[(u32, u32)]) -> Vec<(u32, Vec<u32>)> {
+        let mut runs: Vec<(u32, Vec<u32>)> = Vec::new();
+        for &(m, e) in list {
+            match runs.last_mut() {
+                Some((size, run)) if *size == m => run.push(e),
+                _ => runs.push((m, vec![e])),
+            }
+        }
+        for (_, run) in &mut runs {
+            run.shrink_to_fit();
+        }
+        runs
+    }
+
+    /// Heap bytes, for reports.
+    fn bytes(&self) -> usize {
+        match self {
+            PostingList::Small(list) => list.capacity() * 8,
+            PostingList::Runs(runs) => {
+                runs.capacity() * 32 + runs.iter().map(|(_, r)| r.capacity() * 4).sum::<usize>()
+            }
+        }
+    }
+}
 
 /// One structural candidate: an existing screen and its S_xml with the query.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -395,11 +469,11 @@ pub struct DedupIndex {
     frozen: u32,
     /// Number of tokens.
     tokens: u32,
-    /// Token -> the one entry whose prefix holds it, NONE, or MULTI.
+    /// Token -> the one entry whose prefix holds it, NONE, or `LIST | i`.
     first_posting: Vec<u32>,
-    /// Token -> (size, entry) of every entry whose prefix holds it, sorted, for the tokens
+    /// (size, entry) of every entry whose prefix holds a token, sorted, for the tokens
     /// in two or more prefixes (most tokens are in one).
-    more_postings: HashMap<u32, Vec<(u32, u32)>>,
+    lists: Vec<PostingList>,
     entries: Vec<Entry>,
     /// Entries with an empty path set (they match only each other).
     empty: Vec<u32>,
@@ -423,7 +497,7 @@ impl DedupIndex {
             frozen: 0,
             tokens: 0,
             first_posting: Vec::new(),
-            more_postings: HashMap::new(),
+            lists: Vec::new(),
             entries: Vec::new(),
             empty: Vec::new(),
             frozen_at: 0,
@@ -459,11 +533,8 @@ impl DedupIndex {
             .iter()
             .map(|e| e.ranks.len() * 4 + std::mem::size_of::<Entry>())
             .sum();
-        let more: usize = self
-            .more_postings
-            .values()
-            .map(|v| v.capacity() * 8 + 40)
-            .sum();
+        let more: usize = self.lists.iter().map(PostingList::bytes).sum::<usize>()
+            + self.lists.capacity() * std::mem::size_of::<PostingList>();
         self.token_of.bytes()
             + self.first_posting.capacity() * 4
             + more
@@ -522,9 +593,15 @@ impl DedupIndex {
 
     /// The token of every path of `paths` (NONE when unknown), in id order.
     fn lookup(&self, paths: &ControlPathSet) -> Vec<u32> {
-        paths
-            .ids()
-            .iter()
+        let ids = paths.ids();
+        // The map is far larger than the caches and every lookup misses: touch every home
+        // slot first with independent loads, which the CPU overlaps, so that the lookups
+        // proper find their lines in cache.
+        std::hint::black_box(
+            ids.iter()
+                .fold(0u64, |acc, id| acc ^ self.token_of.touch(id.0)),
+        );
+        ids.iter()
             .map(|id| self.token_of.get(id.0).unwrap_or(NONE))
             .collect()
     }
@@ -545,18 +622,16 @@ impl DedupIndex {
             self.first_posting[tok as usize] = e;
             return;
         }
-        let slot_len = if slot == MULTI {
-            0
+        let list = if slot & LIST != 0 {
+            &mut self.lists[(slot & !LIST) as usize]
         } else {
-            self.entries_len_of(slot, m, e)
+            let slot_len = self.entries_len_of(slot, m, e);
+            let k = self.lists.len();
+            self.first_posting[tok as usize] = LIST | k as u32;
+            self.lists.push(PostingList::Small(vec![(slot_len, slot)]));
+            &mut self.lists[k]
         };
-        let list = self.more_postings.entry(tok).or_default();
-        if slot != MULTI {
-            list.push((slot_len, slot));
-            self.first_posting[tok as usize] = MULTI;
-        }
-        let at = list.partition_point(|x| *x <= (m, e));
-        list.insert(at, (m, e));
+        list.insert(m, e);
     }
 
     /// Every indexed screen with `S_xml >= tau` against `paths`, best first (highest
@@ -566,17 +641,18 @@ impl DedupIndex {
     /// See [`DedupIndex`].
     pub fn candidates(&mut self, paths: &ControlPathSet) -> Vec<Candidate> {
         let looked = self.lookup(paths);
-        self.candidates_of(&looked)
+        let (q, unknown) = self.ranks_of(&looked);
+        self.candidates_of(looked.len(), &q, unknown)
     }
 
-    fn candidates_of(&mut self, looked: &[u32]) -> Vec<Candidate> {
+    /// The candidates of a query of `n` paths whose known paths have the ascending ranks
+    /// `q` (`unknown` paths are in no indexed set).
+    fn candidates_of(&mut self, n: usize, q: &[u32], unknown: usize) -> Vec<Candidate> {
         let mut out = Vec::new();
-        let n = looked.len();
-        let (q, unknown) = self.ranks_of(looked);
         if self.tau <= 0.0 {
             // Everything matches: no filtering is possible.
             for e in &self.entries {
-                let inter = intersect_sorted(&q, &e.ranks);
+                let inter = intersect_sorted(q, &e.ranks);
                 let union = n + e.ranks.len() - inter;
                 out.push(Candidate {
                     id: e.id,
@@ -627,7 +703,7 @@ impl DedupIndex {
             if first == NONE {
                 continue;
             }
-            if first != MULTI {
+            if first & LIST == 0 {
                 let m = self.entries[first as usize].ranks.len() as u32;
                 let s = &mut self.stamp[first as usize];
                 if *s != self.query_no && m >= lo && m <= hi {
@@ -636,22 +712,40 @@ impl DedupIndex {
                 }
                 continue;
             }
-            let list = self.more_postings.get(&tok).map_or(&[][..], Vec::as_slice);
-            let start = list.partition_point(|(m, _)| *m < lo);
-            for &(m, e) in &list[start..] {
-                if m > hi {
-                    break;
+            match &self.lists[(first & !LIST) as usize] {
+                PostingList::Small(list) => {
+                    let start = list.partition_point(|(m, _)| *m < lo);
+                    for &(m, e) in &list[start..] {
+                        if m > hi {
+                            break;
+                        }
+                        let s = &mut self.stamp[e as usize];
+                        if *s != self.query_no {
+                            *s = self.query_no;
+                            cands.push(e);
+                        }
+                    }
                 }
-                let s = &mut self.stamp[e as usize];
-                if *s != self.query_no {
-                    *s = self.query_no;
-                    cands.push(e);
+                PostingList::Runs(runs) => {
+                    let start = runs.partition_point(|(m, _)| *m < lo);
+                    for (m, run) in &runs[start..] {
+                        if *m > hi {
+                            break;
+                        }
+                        for &e in run {
+                            let s = &mut self.stamp[e as usize];
+                            if *s != self.query_no {
+                                *s = self.query_no;
+                                cands.push(e);
+                            }
+                        }
+                    }
                 }
             }
         }
         for e in cands {
             let entry = &self.entries[e as usize];
-            let inter = intersect_sorted(&q, &entry.ranks);
+            let inter = intersect_sorted(q, &entry.ranks);
             let m = entry.ranks.len();
             let sim = inter as f64 / (n + m - inter) as f64;
             if sim >= self.tau {
@@ -676,25 +770,30 @@ impl DedupIndex {
     /// O(|x| log |x|) plus the amortised re-freeze (see [`DedupIndex`]).
     pub fn insert(&mut self, id: ScreenId, paths: &ControlPathSet) {
         let looked = self.lookup(paths);
-        self.insert_looked(id, paths, &looked);
+        let (q, _) = self.ranks_of(&looked);
+        self.insert_looked(id, paths, &looked, &q);
     }
 
-    fn insert_looked(&mut self, id: ScreenId, paths: &ControlPathSet, looked: &[u32]) {
+    /// Inserts `paths` (tokens `looked`, NONE when new; ranks of the known ones `q`,
+    /// ascending).
+    fn insert_looked(&mut self, id: ScreenId, paths: &ControlPathSet, looked: &[u32], q: &[u32]) {
         let e = self.entries.len() as u32;
+        // New tokens rank after every fresh token so far and before the frozen ones, in
+        // order of creation: the ranks come out sorted without a sort.
+        let split = q.partition_point(|r| *r < FROZEN_BASE);
         let mut ranks: Vec<u32> = Vec::with_capacity(paths.len());
+        ranks.extend_from_slice(&q[..split]);
         for (pid, &known) in paths.ids().iter().zip(looked) {
-            let tok = if known == NONE {
+            if known == NONE {
                 let t = self.tokens;
                 self.token_of.insert(pid.0, t);
                 self.tokens += 1;
                 self.first_posting.push(NONE);
-                t
-            } else {
-                known
-            };
-            ranks.push(self.rank(tok));
+                ranks.push(self.rank(t));
+            }
         }
-        ranks.sort_unstable();
+        ranks.extend_from_slice(&q[split..]);
+        debug_assert!(ranks.is_sorted());
         if ranks.is_empty() {
             self.empty.push(e);
         }
@@ -722,9 +821,13 @@ impl DedupIndex {
         paths: &ControlPathSet,
     ) -> Option<Candidate> {
         let looked = self.lookup(paths);
-        let best = self.candidates_of(&looked).into_iter().next();
+        let (q, unknown) = self.ranks_of(&looked);
+        let best = self
+            .candidates_of(looked.len(), &q, unknown)
+            .into_iter()
+            .next();
         if best.is_none() {
-            self.insert_looked(new_id, paths, &looked);
+            self.insert_looked(new_id, paths, &looked, &q);
         }
         best
     }
@@ -780,7 +883,8 @@ impl DedupIndex {
         drop(new_tok);
         self.frozen = self.tokens;
         self.first_posting.iter_mut().for_each(|p| *p = NONE);
-        self.more_postings.clear();
+        self.lists = Vec::new();
+        let mut building: Vec<Vec<(u32, u32)>> = Vec::new();
         // Entries in index order: each list comes out sorted by entry; sort by size after.
         for i in 0..self.entries.len() {
             let n = self.entries[i].ranks.len();
@@ -790,19 +894,27 @@ impl DedupIndex {
                 let slot = self.first_posting[tok as usize];
                 if slot == NONE {
                     self.first_posting[tok as usize] = i as u32;
+                } else if slot & LIST != 0 {
+                    building[(slot & !LIST) as usize].push((n as u32, i as u32));
                 } else {
-                    let list = self.more_postings.entry(tok).or_default();
-                    if slot != MULTI {
-                        list.push((self.entries[slot as usize].ranks.len() as u32, slot));
-                        self.first_posting[tok as usize] = MULTI;
-                    }
-                    list.push((n as u32, i as u32));
+                    let first = (self.entries[slot as usize].ranks.len() as u32, slot);
+                    self.first_posting[tok as usize] = LIST | building.len() as u32;
+                    building.push(vec![first, (n as u32, i as u32)]);
                 }
             }
         }
-        for list in self.more_postings.values_mut() {
-            list.sort_unstable();
-        }
+        self.lists = building
+            .into_iter()
+            .map(|mut list| {
+                list.sort_unstable();
+                if list.len() > SMALL_LIST {
+                    PostingList::Runs(PostingList::runs_of(&list))
+                } else {
+                    list.shrink_to_fit();
+                    PostingList::Small(list)
+                }
+            })
+            .collect();
         self.frozen_at = self.entries.len();
     }
 
