@@ -204,12 +204,14 @@ impl Intent {
         }
     }
 
-    /// Whether two intents name the same action (labels compared by [`label_key`]).
+    /// Whether two intents name the same action (labels compared by [`label_key`]; taps
+    /// also by the word overlap that [`find`] grounds a label with, so a step whose
+    /// control was renamed is recognised as done once its grounded control was tapped).
     pub(crate) fn same_as(&self, other: &Intent) -> bool {
         let k = |s: &str| label_key(s);
         match (self, other) {
             (Intent::Tap(a), Intent::Tap(b)) | (Intent::LongPress(a), Intent::LongPress(b)) => {
-                k(a) == k(b)
+                k(a) == k(b) || (!k(a).is_empty() && jaccard(&tokens(a), &tokens(b)) >= 0.5)
             }
             (Intent::Swipe(d1, a), Intent::Swipe(d2, b)) => {
                 d1 == d2 && a.as_deref().map(k) == b.as_deref().map(k)
@@ -405,6 +407,21 @@ mod tests {
             (3, false)
         );
         assert_eq!(align(&["tap \"X\"".into()], &steps), (0, false));
+    }
+
+    #[test]
+    fn a_step_is_done_once_the_control_it_grounds_to_was_tapped() {
+        // The prior names the control by its humanised resource-id; the screen and so the
+        // history show its text. Grounding finds it by word overlap, and so must alignment,
+        // or the step is taken again and again on the screen it led to.
+        let steps = vec![intent_of(
+            "On the About screen; tap \"row open source licenses\"; the Open source licenses screen opens",
+        )];
+        let history = ["tap \"Open source licenses\"".to_string()];
+        assert_eq!(align(&history, &steps), (1, true));
+        // Labels that share too few words stay different controls.
+        assert_eq!(align(&["tap \"Licenses\"".into()], &steps), (0, false));
+        assert!(!Intent::Tap(String::new()).same_as(&Intent::Tap("Open".into())));
     }
 
     #[test]
