@@ -1,14 +1,21 @@
-//! Calibrating the visual judge on the simulator: how far apart are the perceptual
-//! hashes of two observations that the structural check cannot tell apart?
+//! Calibrating the visual judges on the simulator: how far apart are two observations
+//! that the structural check cannot tell apart, for the perceptual hash and for the
+//! layout signature?
 //!
 //! The dedup rule merges two screens when the Jaccard similarity of their control-path
 //! sets is at least `tau_xml` AND the visual judge agrees. This example shows how to
 //! embed the explorer with a device of your own (here a wrapper that records every
 //! observation and its truth), then measures, over all pairs of observations of a run
-//! that pass the structural check (same package and activity, `S_xml >= tau_xml`), the
-//! Hamming distance of their 256-bit gradient hashes, split by whether the simulator's
-//! truth says they are one functional screen. A threshold separates the two only where
-//! the cumulative shares below show a gap.
+//! that pass the structural check (same package and activity, `S_xml >= tau_xml`), two
+//! distances, split by whether the simulator's truth says they are one functional
+//! screen:
+//! - `PerceptualHashJudge`'s: the Hamming distance of 256-bit gradient hashes;
+//! - `LayoutJudge`'s: the neighbour pairs (of 1102) of an 18 x 32 grid on which the two
+//!   layout signatures disagree.
+//!
+//! A threshold separates the two kinds of pair only where the cumulative shares below
+//! show a gap. With the real fixtures present (`../shared/fixtures`), it also prints
+//! both distances for the DroidBot screenshot pairs that the tests of sage-graph use.
 //!
 //! Run: `cargo run --release -p sage-examples --example calibrate_visual_judge -- 1 4 10`
 //! (the arguments are generated-app seeds; default 1 2 3).
@@ -19,15 +26,19 @@ use sage_explore::{
     Budgets, Device, DeviceError, Explorer, HeuristicAnnotator, Observation, Policy, RunConfig,
     SimDevice, SimTruth, generate,
 };
-use sage_graph::{Action, AlwaysSame, ControlPathSet, DedupConfig, Screen, ScreenDeduper};
+use sage_graph::{
+    Action, AlwaysSame, ControlPathSet, DedupConfig, LAYOUT_BITS, LayoutJudge, LayoutSignature,
+    PerceptualHashJudge, Screen, ScreenDeduper, Screenshot,
+};
 
-/// One observation: its truth id, activity, package, control paths and hash.
+/// One observation: its truth id, activity, package, control paths, hash and layout.
 struct Seen {
     truth: String,
     activity: String,
     package: String,
     paths: ControlPathSet,
     hash: image_hasher::ImageHash,
+    layout: LayoutSignature,
 }
 
 /// A device that is the simulator, plus a record of every observation with a screenshot.
@@ -59,6 +70,7 @@ impl Device for Recorder<'_> {
                     package: screen.package().to_string(),
                     paths: screen.control_paths(),
                     hash: self.hasher.hash_image(&img),
+                    layout: LayoutSignature::of_image(&img),
                 });
             }
         }
@@ -86,9 +98,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .hash_alg(image_hasher::HashAlg::Gradient)
         .to_hasher();
     let tau = DedupConfig::default().tau_xml;
-    // Histograms of distances (0..=256) for same-truth and different-truth pairs.
-    let mut same = vec![0u64; 257];
-    let mut diff = vec![0u64; 257];
+    // Histograms of distances for same-truth and different-truth pairs, per judge.
+    let mut hash = Hist::new(256);
+    let mut layout = Hist::new(LAYOUT_BITS as usize);
+    let mut backstopped = [0u64; 2];
     for seed in seeds {
         let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS)?);
         let package = app.package.clone();
@@ -119,30 +132,133 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 {
                     continue;
                 }
-                let d = a.hash.dist(&b.hash) as usize;
-                if a.truth == b.truth {
-                    same[d] += 1;
-                } else {
-                    diff[d] += 1;
+                let one = a.truth == b.truth;
+                let (h, l) = (a.hash.dist(&b.hash), a.layout.distance(&b.layout));
+                hash.add(h as usize, one);
+                layout.add(l as usize, one);
+                // Pairs whose layouts agree but that the hash backstop keeps apart.
+                if l <= LayoutJudge::DEFAULT_MAX_DISTANCE
+                    && h > LayoutJudge::DEFAULT_MAX_HASH_DISTANCE
+                {
+                    backstopped[usize::from(!one)] += 1;
                 }
             }
         }
         println!("app {seed}: {} observations", seen.len());
     }
-    let (ns, nd): (u64, u64) = (same.iter().sum(), diff.iter().sum());
+    let (ns, nd) = hash.totals();
     println!("pairs past the structural check: {ns} of one truth screen, {nd} of two");
-    println!("max distance | one screen merged | two screens merged");
-    let (mut cs, mut cd) = (0u64, 0u64);
-    for d in 0..=256 {
-        cs += same[d];
-        cd += diff[d];
-        if d % 4 == 0 && (cs < ns || cd < nd || d == 0) {
+    println!();
+    println!(
+        "perceptual hash (PerceptualHashJudge, default max {} bits of 256):",
+        PerceptualHashJudge::DEFAULT_MAX_DISTANCE
+    );
+    hash.print(&[
+        0, 4, 8, 12, 16, 20, 24, 28, 32, 36, 40, 44, 48, 52, 56, 60, 64,
+    ]);
+    println!();
+    println!(
+        "layout (LayoutJudge, default max {} of {LAYOUT_BITS} neighbour pairs):",
+        LayoutJudge::DEFAULT_MAX_DISTANCE
+    );
+    layout.print(&[0, 1, 2, 4, 8, 16, 24, 32, 48, 64, 72, 96, 128, 192, 256]);
+    println!(
+        "layout within {} but hash beyond the backstop ({} bits): {} pairs of one screen, {} of two",
+        LayoutJudge::DEFAULT_MAX_DISTANCE,
+        LayoutJudge::DEFAULT_MAX_HASH_DISTANCE,
+        backstopped[0],
+        backstopped[1]
+    );
+    fixture_pairs();
+    Ok(())
+}
+
+/// Distances of same-truth (`one`) and different-truth pairs.
+struct Hist {
+    one: Vec<u64>,
+    two: Vec<u64>,
+}
+
+impl Hist {
+    fn new(max: usize) -> Self {
+        Hist {
+            one: vec![0; max + 1],
+            two: vec![0; max + 1],
+        }
+    }
+
+    fn add(&mut self, d: usize, one: bool) {
+        let h = if one { &mut self.one } else { &mut self.two };
+        let last = h.len() - 1;
+        h[d.min(last)] += 1;
+    }
+
+    fn totals(&self) -> (u64, u64) {
+        (self.one.iter().sum(), self.two.iter().sum())
+    }
+
+    /// Cumulative shares at each threshold: the share of pairs a judge with that maximum
+    /// distance would merge, and the largest distance seen of each kind.
+    fn print(&self, at: &[usize]) {
+        let (ns, nd) = self.totals();
+        println!("max distance | one screen merged | two screens merged");
+        for &d in at {
+            let cs: u64 = self.one[..=d.min(self.one.len() - 1)].iter().sum();
+            let cd: u64 = self.two[..=d.min(self.two.len() - 1)].iter().sum();
             println!(
                 "{d:12} | {:17.3} | {:18.3}",
                 cs as f64 / ns.max(1) as f64,
                 cd as f64 / nd.max(1) as f64
             );
         }
+        let max = |h: &[u64]| h.iter().rposition(|&c| c > 0).unwrap_or(0);
+        let min_two = self.two.iter().position(|&c| c > 0).unwrap_or(0);
+        let min_two_above0 = self
+            .two
+            .iter()
+            .skip(1)
+            .position(|&c| c > 0)
+            .map_or(0, |p| p + 1);
+        println!(
+            "one screen: largest distance {}; two screens: smallest {min_two}, smallest above 0 {min_two_above0} ({} pairs at 0)",
+            max(&self.one),
+            self.two[0]
+        );
     }
-    Ok(())
+}
+
+/// Both distances on the real DroidBot screenshot pairs of sage-graph's tests.
+fn fixture_pairs() {
+    let fx =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/droidbot");
+    if !fx.is_dir() {
+        println!("(no ../shared/fixtures: real screenshot pairs skipped)");
+        return;
+    }
+    let (hash, layout) = (PerceptualHashJudge::default(), LayoutJudge::default());
+    println!();
+    println!("real screenshots (DroidBot runs) | phash | layout");
+    for (what, a, b) in [
+        (
+            "Habitica task list, content changed (merge)",
+            "habitica/states/screen_2020-08-29_220326.jpg",
+            "habitica/states/screen_2020-08-29_220358.jpg",
+        ),
+        (
+            "QQ Music feedback form before/after typing (merge)",
+            "qqmusic/output/states/screen_2021-12-06_204625.jpg",
+            "qqmusic/output/states/screen_2021-12-06_204632.jpg",
+        ),
+        (
+            "Wikipedia Settings / Developer settings (apart)",
+            "wikipedia/Wikipedia/droidbot/states/screen_2020-08-30_134021.jpg",
+            "wikipedia/Wikipedia/droidbot/states/screen_2020-08-30_140440.jpg",
+        ),
+    ] {
+        let (a, b) = (Screenshot::File(fx.join(a)), Screenshot::File(fx.join(b)));
+        match (hash.distance(&a, &b), layout.distance(&a, &b)) {
+            (Ok(h), Ok(l)) => println!("{what} | {h} | {l}"),
+            (Err(e), _) | (_, Err(e)) => println!("{what} | {e}"),
+        }
+    }
 }

@@ -48,7 +48,8 @@ Examples:
   sage explore --app sim:gen:7 --steps 600 --seed 1 --out runs/f7 --faults all=0.1 --checkpoint-every 50
   sage explore --resume runs/f7 --steps 1200
   sage explore compare --apps 10 --steps 600
-  sage explore faults --apps 5 --steps 600 --rate 0.1";
+  sage explore faults --apps 5 --steps 600 --rate 0.1
+  sage explore precision --apps 10 --steps 600 --judge xml,phash,layout";
 
 /// Arguments of `sage explore`.
 #[derive(Debug, clap::Args)]
@@ -74,6 +75,9 @@ enum ExploreCommand {
     /// Run the SAGE explorer with each fault kind at a rate and with all together,
     /// against the fault-free run.
     Faults(FaultsArgs),
+    /// Dedup precision and recall of SAGE runs per visual judge (xml, phash, layout).
+    #[command(long_about = crate::cmd_precision::LONG_ABOUT)]
+    Precision(crate::cmd_precision::PrecisionArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -199,6 +203,7 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<Outcome> {
     match args.command {
         Some(ExploreCommand::Compare(c)) => compare(&c),
         Some(ExploreCommand::Faults(f)) => faults(&f),
+        Some(ExploreCommand::Precision(p)) => crate::cmd_precision::run(&p),
         None => explore(&args.run),
     }
 }

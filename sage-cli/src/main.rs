@@ -13,6 +13,7 @@ mod cmd_eval;
 mod cmd_explore;
 mod cmd_graph;
 mod cmd_perturb;
+mod cmd_precision;
 mod cmd_priors;
 mod cmd_sim;
 mod demo;

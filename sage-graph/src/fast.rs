@@ -11,6 +11,7 @@
 //! parser.
 
 use memchr::{memchr, memchr2, memchr3, memmem};
+use xxhash_rust::xxh3::Xxh3Default;
 
 use crate::error::Result;
 use crate::path::{ControlPathId, ControlPathSet};
@@ -44,6 +45,63 @@ pub struct PathScanner {
     ids: Vec<ControlPathId>,
     /// Attribute names outside [`KNOWN`] on the current element, for the duplicate check.
     other_names: Vec<(u32, u32)>,
+    hashes: PathHashes,
+}
+
+/// Paths longer than this many bytes are hashed from their parent's streaming XXH3 state
+/// (the same id as hashing the whole path), so that the cost of a deep node is that of
+/// its own segment, not of its whole path again.
+const STREAM_FROM: usize = 512;
+
+/// Streaming XXH3 states of the paths of the open elements, by stack level, kept only for
+/// long paths; `None` where none is kept.
+#[derive(Default)]
+struct PathHashes {
+    states: Vec<Option<Xxh3Default>>,
+}
+
+impl std::fmt::Debug for PathHashes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PathHashes")
+            .field("levels", &self.states.len())
+            .finish()
+    }
+}
+
+impl PathHashes {
+    /// The element at `level` has no kept state.
+    #[inline]
+    fn forget(&mut self, level: usize) {
+        if let Some(s) = self.states.get_mut(level) {
+            *s = None;
+        }
+    }
+
+    /// XXH3-64 of `canonical` (a path of the element at `level` whose parent's path is
+    /// `canonical[..parent_len]`), continued from the parent's state (built on first use
+    /// and kept for its other children); the state is kept for this element's children
+    /// when `keep`.
+    fn hash_long(&mut self, level: usize, canonical: &[u8], parent_len: usize, keep: bool) -> u64 {
+        let Some(up) = level.checked_sub(1) else {
+            return xxhash_rust::xxh3::xxh3_64(canonical);
+        };
+        if self.states.len() <= level {
+            self.states.resize_with(level + 1, || None);
+        }
+        let mut h = if let Some(parent) = &self.states[up] {
+            parent.clone()
+        } else {
+            let mut parent = Xxh3Default::new();
+            parent.update(&canonical[..parent_len]);
+            let h = parent.clone();
+            self.states[up] = Some(parent);
+            h
+        };
+        h.update(&canonical[parent_len..]);
+        let id = h.digest();
+        self.states[level] = keep.then_some(h);
+        id
+    }
 }
 
 impl PathScanner {
@@ -83,12 +141,14 @@ impl PathScanner {
             return None;
         }
         let b = &text[start..end];
-        if has_non_xml_char(b) {
+        let (bad, has_tab_or_newline) = scan_chars(b);
+        if bad {
             return None;
         }
         self.stack.clear();
         self.canonical.clear();
         self.ids.clear();
+        self.hashes.states.clear();
         let mut packages: Vec<(&[u8], usize)> = Vec::new();
         let mut i = 0usize;
         let mut seen_root = false;
@@ -146,48 +206,43 @@ impl PathScanner {
             let mut j = ne;
             let self_closing;
             loop {
-                let before = j;
-                // Usually one space; any XML whitespace is allowed.
-                if b.get(j) == Some(&b' ') {
-                    j += 1;
-                }
-                while j < b.len() && b[j].is_ascii_whitespace() {
-                    j += 1;
-                }
-                match b.get(j) {
-                    Some(b'>') => {
-                        self_closing = false;
-                        j += 1;
-                        break;
+                // Usually one space, the name uiautomator writes next and `="`: a few
+                // masked word comparisons, not a scan.
+                let (an, ae, k, q) = match PATTERNS.get(guess) {
+                    Some(p) if p.matches_at(b, j) => (j + 1, j + p.len - 2, Some(guess), b'"'),
+                    _ => {
+                        let before = j;
+                        // Any XML whitespace is allowed.
+                        while j < b.len() && b[j].is_ascii_whitespace() {
+                            j += 1;
+                        }
+                        match b.get(j) {
+                            Some(b'>') => {
+                                self_closing = false;
+                                j += 1;
+                                break;
+                            }
+                            Some(b'/') if b.get(j + 1) == Some(&b'>') => {
+                                self_closing = true;
+                                j += 2;
+                                break;
+                            }
+                            Some(_) if j > before => {}
+                            // Attributes must be separated by whitespace.
+                            _ => return None,
+                        }
+                        let an = j;
+                        let ae = name_end(b, an)?;
+                        if b.get(ae) != Some(&b'=') {
+                            return None;
+                        }
+                        let q = *b.get(ae + 1)?;
+                        if q != b'"' && q != b'\'' {
+                            return None;
+                        }
+                        (an, ae, KNOWN.iter().position(|k| *k == &b[an..ae]), q)
                     }
-                    Some(b'/') if b.get(j + 1) == Some(&b'>') => {
-                        self_closing = true;
-                        j += 2;
-                        break;
-                    }
-                    Some(_) if j > before => {}
-                    // Attributes must be separated by whitespace.
-                    _ => return None,
-                }
-                let an = j;
-                // Usually the name uiautomator writes next: a comparison, not a scan.
-                let expected = KNOWN.get(guess).copied().unwrap_or(b"");
-                let (ae, k) = if !expected.is_empty()
-                    && b.get(an + expected.len()) == Some(&b'=')
-                    && starts_with(&b[an..], expected)
-                {
-                    (an + expected.len(), Some(guess))
-                } else {
-                    let ae = name_end(b, an)?;
-                    (ae, KNOWN.iter().position(|k| *k == &b[an..ae]))
                 };
-                if b.get(ae) != Some(&b'=') {
-                    return None;
-                }
-                let q = *b.get(ae + 1)?;
-                if q != b'"' && q != b'\'' {
-                    return None;
-                }
                 let vs = ae + 2;
                 let (ve, has_amp) = value_end(b, vs, q)?;
                 count += 1;
@@ -239,7 +294,9 @@ impl PathScanner {
             let unnormalised = |v: Option<&[u8]>| {
                 v.is_some_and(|v| v.iter().any(|c| matches!(c, b'\t' | b'\n' | b'\r')))
             };
-            if unnormalised(class_v) || unnormalised(rid_v) || unnormalised(package_v) {
+            if has_tab_or_newline
+                && (unnormalised(class_v) || unnormalised(rid_v) || unnormalised(package_v))
+            {
                 return None;
             }
             if let Some(bv) = bounds_v {
@@ -268,8 +325,16 @@ impl PathScanner {
             self.canonical.extend_from_slice(class);
             self.canonical.push(b'#');
             self.canonical.extend_from_slice(rid);
-            self.ids
-                .push(ControlPathId(xxhash_rust::xxh3::xxh3_64(&self.canonical)));
+            // This node's level in the stack (its parent's is one less).
+            let level = self.stack.len();
+            let id = if self.canonical.len() <= STREAM_FROM {
+                self.hashes.forget(level);
+                xxhash_rust::xxh3::xxh3_64(&self.canonical)
+            } else {
+                self.hashes
+                    .hash_long(level, &self.canonical, parent_len, !self_closing)
+            };
+            self.ids.push(ControlPathId(id));
             if self.ids.len() > limits.max_nodes as usize {
                 return None;
             }
@@ -351,9 +416,101 @@ const CLASS: usize = 3;
 const PACKAGE: usize = 4;
 const BOUNDS: usize = 16;
 
-/// `hay.starts_with(pat)` for short `pat`, without a call to `memcmp`.
-fn starts_with(hay: &[u8], pat: &[u8]) -> bool {
-    hay.len() >= pat.len() && hay.iter().zip(pat).all(|(a, b)| a == b)
+/// ` name="` (one space first) of a [`KNOWN`] attribute as little-endian words and byte
+/// masks, so that recognising the expected next attribute is a few word comparisons.
+#[derive(Clone, Copy)]
+struct NamePattern {
+    words: [u64; 4],
+    masks: [u64; 4],
+    /// Length of ` name="`.
+    len: usize,
+}
+
+impl NamePattern {
+    const fn new(name: &[u8]) -> Self {
+        let mut p = NamePattern {
+            words: [0; 4],
+            masks: [0; 4],
+            len: name.len() + 3,
+        };
+        let mut i = 0;
+        while i < p.len {
+            let c = if i == 0 {
+                b' '
+            } else if i <= name.len() {
+                name[i - 1]
+            } else if i == name.len() + 1 {
+                b'='
+            } else {
+                b'"'
+            };
+            p.words[i / 8] |= (c as u64) << (8 * (i % 8));
+            p.masks[i / 8] |= 0xff << (8 * (i % 8));
+            i += 1;
+        }
+        p
+    }
+
+    /// The `i`-th byte of ` name="`.
+    fn byte(&self, i: usize) -> u8 {
+        (self.words[i / 8] >> (8 * (i % 8))) as u8
+    }
+
+    /// Whether `b[at..]` starts with ` name="`.
+    // Once per attribute; not inlined, the call cost more than the comparison (measured
+    // with callgrind on 1,000 dumps).
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
+    fn matches_at(&self, b: &[u8], at: usize) -> bool {
+        if let Some(c) = b.get(at..at + 32) {
+            // Always four words, branch-free: the masks of unused words are zero.
+            let mut diff = 0;
+            for (w, part) in c.chunks_exact(8).enumerate() {
+                let x = u64::from_le_bytes(part.try_into().unwrap_or([0; 8]));
+                diff |= (x ^ self.words[w]) & self.masks[w];
+            }
+            diff == 0
+        } else {
+            at + self.len <= b.len() && (0..self.len).all(|i| b[at + i] == self.byte(i))
+        }
+    }
+}
+
+/// [`NamePattern`] of every [`KNOWN`] name (a static: a `const` array may be rebuilt on
+/// the stack where it is used).
+static PATTERNS: [NamePattern; 32] = {
+    let mut out = [NamePattern {
+        words: [0; 4],
+        masks: [0; 4],
+        len: 0,
+    }; 32];
+    let mut i = 0;
+    while i < 32 {
+        out[i] = NamePattern::new(KNOWN[i]);
+        i += 1;
+    }
+    out
+};
+
+/// The eight bytes at `at` as a little-endian word (`at + 8 <= b.len()`).
+#[inline]
+fn word_at(b: &[u8], at: usize) -> u64 {
+    let mut w = [0u8; 8];
+    w.copy_from_slice(&b[at..at + 8]);
+    u64::from_le_bytes(w)
+}
+
+/// Each byte of `x` that is zero as `0x80`, every other byte as `0` (exact: no carries
+/// cross bytes).
+#[inline]
+fn zero_bytes(x: u64) -> u64 {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    !(((x & LOW7) + LOW7) | x | LOW7)
+}
+
+/// `c` in every byte of a word.
+const fn splat(c: u8) -> u64 {
+    0x0101_0101_0101_0101 * c as u64
 }
 
 /// The end of the plain name starting at `s` (`[A-Za-z_][A-Za-z0-9._-]*`); `None` when
@@ -376,22 +533,61 @@ fn name_end(b: &[u8], s: usize) -> Option<usize> {
 
 /// The position of the quote `q` closing the value starting at `vs`, and whether the
 /// value has entity references; `None` when the value has `<`, a bad entity or no end.
-#[inline]
+// Once per attribute: see `NamePattern::matches_at`.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 fn value_end(b: &[u8], vs: usize, q: u8) -> Option<(usize, bool)> {
-    let mut k = vs;
-    let mut amp = false;
-    // Most values are short ("false", "0", ""): a plain loop beats the vector search's
-    // set-up for the first bytes.
-    for (off, &c) in b.get(vs..)?.iter().take(16).enumerate() {
-        if c == q {
-            return Some((vs + off, false));
+    // Most values are short ("false", "0", ""): the first eight bytes in a register (the
+    // first quote, `<` or `&`) beat the vector search's set-up. Inlined; the rest is not.
+    if vs + 8 > b.len() {
+        return value_end_rest(b, vs, q);
+    }
+    let w = word_at(b, vs);
+    // The ten boolean attributes of every node: one comparison each.
+    const FALSE_Q: u64 = u64::from_le_bytes(*b"false\"\0\0");
+    const TRUE_Q: u64 = u64::from_le_bytes(*b"true\"\0\0\0");
+    if q == b'"' {
+        if w & 0xffff_ffff_ffff == FALSE_Q {
+            return Some((vs + 5, false));
         }
-        if c == b'<' || c == b'&' {
-            break;
+        if w & 0xff_ffff_ffff == TRUE_Q {
+            return Some((vs + 4, false));
         }
     }
+    let m = zero_bytes(w ^ splat(q)) | zero_bytes(w ^ splat(b'<')) | zero_bytes(w ^ splat(b'&'));
+    if m == 0 {
+        return value_end_rest(b, vs + 8, q);
+    }
+    let at = vs + (m.trailing_zeros() / 8) as usize;
+    if b[at] == q {
+        return Some((at, false));
+    }
+    value_end_rest(b, at, q)
+}
+
+/// [`value_end`] from `k`, where no quote `q`, `<` or `&` of the value came before.
+#[inline(never)]
+fn value_end_rest(b: &[u8], mut k: usize, q: u8) -> Option<(usize, bool)> {
+    let mut amp = false;
+    let (sq, slt, samp) = (splat(q), splat(b'<'), splat(b'&'));
+    for _ in 0..3 {
+        if k + 8 > b.len() {
+            break;
+        }
+        let w = word_at(b, k);
+        let m = zero_bytes(w ^ sq) | zero_bytes(w ^ slt) | zero_bytes(w ^ samp);
+        if m != 0 {
+            let at = k + (m.trailing_zeros() / 8) as usize;
+            if b[at] == q {
+                return Some((at, false));
+            }
+            k = at; // `<` or `&`: the loop below decides
+            break;
+        }
+        k += 8;
+    }
     loop {
-        let at = k + memchr3(q, b'<', b'&', &b[k..])?;
+        let at = k + memchr3(q, b'<', b'&', b.get(k..)?)?;
         match b[at] {
             b'<' => return None,
             b'&' => {
@@ -459,49 +655,58 @@ fn text_ok(t: &[u8]) -> bool {
     true
 }
 
-/// Whether `b` holds a character XML forbids even in text: a control character other than
-/// tab, newline and carriage return, or U+FFFE / U+FFFF. (Bytes that are not UTF-8 become
-/// U+FFFD in the full parser, which XML allows.)
-fn has_non_xml_char(b: &[u8]) -> bool {
-    // Branch-free per chunk so that the compiler vectorises the scan.
-    for chunk in b.chunks(64) {
-        let mut bad = 0u8;
-        for &c in chunk {
-            bad |= u8::from(c < 0x20)
-                & u8::from(c != b'\t')
-                & u8::from(c != b'\n')
-                & u8::from(c != b'\r');
+/// Whether `b` holds a character XML forbids even in text (a control character other than
+/// tab, newline and carriage return, or U+FFFE / U+FFFF; bytes that are not UTF-8 become
+/// U+FFFD in the full parser, which XML allows), and whether it holds a tab, newline or
+/// carriage return at all (when not, no value needs the normalisation check).
+fn scan_chars(b: &[u8]) -> (bool, bool) {
+    let mut any_ws = false;
+    // Blocks of 32 bytes tested branch-free for any control character (vectorised); the
+    // rare blocks with one (line breaks of pretty-printed dumps) are looked at bytewise.
+    let blocks = b.chunks_exact(32);
+    let rest = blocks.remainder();
+    for block in blocks.chain(std::iter::once(rest)) {
+        if block.iter().fold(0u8, |m, &c| m | u8::from(c < 0x20)) == 0 {
+            continue;
         }
-        if bad != 0 {
-            return true;
+        for &c in block {
+            if c < 0x20 {
+                if !matches!(c, b'\t' | b'\n' | b'\r') {
+                    return (true, true);
+                }
+                any_ws = true;
+            }
         }
     }
-    memmem::find_iter(b, b"\xEF\xBF").any(|at| matches!(b.get(at + 2), Some(0xBE | 0xBF)))
+    let bad =
+        memmem::find_iter(b, b"\xEF\xBF").any(|at| matches!(b.get(at + 2), Some(0xBE | 0xBF)));
+    (bad, any_ws)
 }
 
 /// Whether `v` is `[l,t][r,b]` with plain decimal integers of at most 9 digits (so
 /// [`Bounds::parse`] accepts it); other forms are checked by `Bounds::parse` itself.
 fn plain_bounds(v: &[u8]) -> bool {
-    let mut k = 0;
-    for part in *b"[n,n][n,n]" {
-        if part == b'n' {
-            if v.get(k) == Some(&b'-') {
-                k += 1;
-            }
-            let s = k;
-            while k < v.len() && v[k].is_ascii_digit() {
-                k += 1;
-            }
-            if k == s || k - s > 9 {
-                return false;
-            }
-        } else if v.get(k) == Some(&part) {
+    // Straight-line: `[`, number, `,`, number, `]`, `[`, number, `,`, number, `]`.
+    fn num(v: &[u8], mut k: usize) -> Option<usize> {
+        if v.get(k) == Some(&b'-') {
             k += 1;
-        } else {
-            return false;
         }
+        let s = k;
+        while k < v.len() && v[k].is_ascii_digit() {
+            k += 1;
+        }
+        (k > s && k - s <= 9).then_some(k)
     }
-    k == v.len()
+    fn lit(v: &[u8], k: usize, c: u8) -> Option<usize> {
+        (v.get(k) == Some(&c)).then_some(k + 1)
+    }
+    let parse = || -> Option<usize> {
+        let k = num(v, lit(v, 0, b'[')?)?;
+        let k = lit(v, num(v, lit(v, k, b',')?)?, b']')?;
+        let k = num(v, lit(v, k, b'[')?)?;
+        lit(v, num(v, lit(v, k, b',')?)?, b']')
+    };
+    parse() == Some(v.len())
 }
 
 /// The length of a leading XML declaration of a common form (`<?xml version="1.0"`,
@@ -638,6 +843,87 @@ mod tests {
         }
         eprintln!("fast path: {fast_ones} of {total}; declined: {declined:?}");
         assert!(fast_ones * 10 >= total * 9, "declined: {declined:?}");
+    }
+
+    /// Deep documents whose paths run far past [`STREAM_FROM`]: the ids continued from a
+    /// parent's streaming state equal those of the full parser, for leaves and for inner
+    /// elements, siblings and elements after a deep subtree closed.
+    #[test]
+    fn long_paths_hash_like_the_full_parser() {
+        use std::fmt::Write as _;
+        for depth in [1usize, 5, 12, 30, 90] {
+            let mut doc = String::from("<hierarchy>");
+            for d in 0..depth {
+                write!(
+                    doc,
+                    r#"<node class="android.widget.FrameLayout{d}" resource-id="com.example.app:id/container_{d}" package="p"><node class="L{d}" package="p"/>"#
+                )
+                .unwrap();
+            }
+            for d in 0..depth {
+                write!(doc, r#"<node class="After{d}" package="p"/></node>"#).unwrap();
+            }
+            doc.push_str(r#"<node class="Last" package="p"/></hierarchy>"#);
+            let got = PathScanner::new().fast(doc.as_bytes(), &ParseLimits::default());
+            assert!(got.is_some(), "depth {depth}: the fast path declined");
+            assert_eq!(Ok(got.unwrap()), full(doc.as_bytes()), "depth {depth}");
+        }
+    }
+
+    /// The reference [`value_end`] must equal: a byte-by-byte scan.
+    fn value_end_by_bytes(b: &[u8], vs: usize, q: u8) -> Option<(usize, bool)> {
+        let mut k = vs;
+        let mut amp = false;
+        while k < b.len() {
+            match b[k] {
+                c if c == q => return Some((k, amp)),
+                b'<' => return None,
+                b'&' => {
+                    amp = true;
+                    k += entity_len(&b[k..])?;
+                }
+                _ => k += 1,
+            }
+        }
+        None
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+        #[test]
+        fn value_end_equals_a_byte_scan(
+            v in prop::collection::vec(prop_oneof![4 => b'a'..=b'z', 1 => Just(b'"'), 1 => Just(b'\''), 1 => Just(b'<'), 1 => Just(b'&'), 1 => Just(b';'), 1 => any::<u8>()], 0..80),
+            vs in 0usize..40,
+            single in any::<bool>(),
+        ) {
+            let q = if single { b'\'' } else { b'"' };
+            let vs = vs.min(v.len());
+            prop_assert_eq!(value_end(&v, vs, q), value_end_by_bytes(&v, vs, q));
+        }
+    }
+
+    #[test]
+    fn name_patterns_match_exactly_space_name_eq_quote() {
+        for (k, name) in KNOWN.iter().enumerate() {
+            let p = &PATTERNS[k];
+            let n = name.len() + 3;
+            let mut text = b" ".to_vec();
+            text.extend_from_slice(name);
+            text.extend_from_slice(b"=\"v\" rest of the tag, long enough for word loads");
+            assert!(p.matches_at(&text, 0), "{}", String::from_utf8_lossy(name));
+            assert!(p.matches_at(&text[..n], 0));
+            assert!(!p.matches_at(&text[..n - 1], 0));
+            for i in 0..n {
+                let mut bad = text.clone();
+                bad[i] ^= 0x20;
+                assert!(
+                    !p.matches_at(&bad, 0),
+                    "{} at {i}",
+                    String::from_utf8_lossy(name)
+                );
+                assert!(!p.matches_at(&bad[..n], 0));
+            }
+        }
     }
 
     #[test]

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 
 use sage_graph::{
     Action, AlwaysSame, ControlPathId, ControlPathSet, DEFAULT_TAU_XML, DedupConfig, GraphError,
-    Observed, ParseLimits, PerceptualHashJudge, Screen, ScreenDeduper, ScreenId, ScreenNode,
-    Screenshot, Transition, UiGraph,
+    LayoutJudge, Observed, ParseLimits, PerceptualHashJudge, Screen, ScreenDeduper, ScreenId,
+    ScreenNode, Screenshot, Transition, UiGraph,
 };
 
 fn fixtures() -> Option<PathBuf> {
@@ -395,6 +395,42 @@ fn visual_judge_on_real_screenshots() {
             .to_string()
             .contains("nope.png")
     );
+}
+
+/// The layout judge (the explorer's default with screenshots) on the same real pairs:
+/// the recaptures merge (Habitica's task list: layout distance 0; QQ Music's feedback
+/// form before/after typing: 18, the largest of a real recapture, under the threshold of
+/// 24). Wikipedia's Settings and Developer settings share their layout (distance 12):
+/// the hash backstop (88 bits, over 72) keeps them apart.
+#[test]
+fn layout_judge_on_real_screenshots() {
+    let Some(fx) = fixtures() else { return };
+    let j = LayoutJudge::default();
+    let same = |a: &Screenshot, b: &Screenshot| {
+        sage_graph::VisualJudge::same(&j, Some(a), Some(b)).unwrap()
+    };
+    let hab = fx.join("droidbot/habitica/states");
+    let c = Screenshot::File(hab.join("screen_2020-08-29_220326.jpg"));
+    let e = Screenshot::File(hab.join("screen_2020-08-29_220358.jpg"));
+    assert!(
+        same(&c, &e),
+        "task list: layout distance {}",
+        j.distance(&c, &e).unwrap()
+    );
+    let q = fx.join("droidbot/qqmusic/output/states");
+    let f = Screenshot::File(q.join("screen_2021-12-06_204625.jpg"));
+    let g = Screenshot::File(q.join("screen_2021-12-06_204632.jpg"));
+    let d = j.distance(&f, &g).unwrap();
+    assert!(
+        d <= j.max_distance() && same(&f, &g),
+        "feedback form: layout distance {d}"
+    );
+    let wiki = fx.join("droidbot/wikipedia/Wikipedia/droidbot/states");
+    let a = Screenshot::File(wiki.join("screen_2020-08-30_134021.jpg"));
+    let b = Screenshot::File(wiki.join("screen_2020-08-30_140440.jpg"));
+    assert!(!same(&a, &b), "settings vs developer settings merged");
+    // Missing on one side: structure decides.
+    assert!(sage_graph::VisualJudge::same(&j, None, Some(&a)).unwrap());
 }
 
 // ---------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ use anyhow::{Context as _, bail};
 use sage_explore::{
     Device, Explorer, HeuristicAnnotator, RunConfig, SimRunSettings, files, save_run,
 };
-use sage_graph::{AlwaysSame, DedupConfig, PerceptualHashJudge, ScreenDeduper, VisualJudge};
+use sage_graph::{AlwaysSame, DedupConfig, LayoutJudge, ScreenDeduper, VisualJudge};
 use serde_json::{Value, json};
 
 use super::{AdbDevice, AdbOptions, AdbServer};
@@ -87,7 +87,11 @@ fn dedup_for(settings: &SimRunSettings) -> ScreenDeduper {
         ..DedupConfig::default()
     };
     let judge: Box<dyn VisualJudge> = if settings.screenshots {
-        Box::new(PerceptualHashJudge::default())
+        settings
+            .judge
+            .as_deref()
+            .and_then(sage_graph::judge_by_name)
+            .unwrap_or_else(|| Box::new(LayoutJudge::default()))
     } else {
         Box::new(AlwaysSame)
     };

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use sage_graph::{AlwaysSame, DedupConfig, PerceptualHashJudge, ScreenDeduper, VisualJudge};
+use sage_graph::{AlwaysSame, DedupConfig, LayoutJudge, ScreenDeduper, VisualJudge};
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
@@ -48,6 +48,10 @@ pub struct SimRunSettings {
     /// DroidBot's `-random` for the greedy baselines.
     #[serde(default)]
     pub droidbot_random: bool,
+    /// The visual judge with screenshots, by name (`sage_graph::JUDGE_NAMES`); `None`
+    /// is the default, `layout` (`sage_graph::LayoutJudge`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub judge: Option<String>,
 }
 
 fn default_tau() -> f64 {
@@ -69,6 +73,7 @@ impl SimRunSettings {
             marks: vec![100, 300, 600],
             tau_xml: default_tau(),
             droidbot_random: false,
+            judge: None,
         }
     }
 }
@@ -134,7 +139,11 @@ fn dedup_for(settings: &SimRunSettings) -> (DedupConfig, Box<dyn VisualJudge>) {
         ..DedupConfig::default()
     };
     let judge: Box<dyn VisualJudge> = if settings.screenshots {
-        Box::new(PerceptualHashJudge::default())
+        settings
+            .judge
+            .as_deref()
+            .and_then(sage_graph::judge_by_name)
+            .unwrap_or_else(|| Box::new(LayoutJudge::default()))
     } else {
         Box::new(AlwaysSame)
     };

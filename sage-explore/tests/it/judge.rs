@@ -1,0 +1,124 @@
+//! The visual judges on the simulator's screenshots: every pair of observations that the
+//! structural check cannot tell apart, judged against the truth.
+
+use std::sync::Arc;
+
+use sage_explore::{
+    Budgets, Device, DeviceError, Explorer, HeuristicAnnotator, Observation, Policy, RunConfig,
+    SimDevice, SimTruth, generate,
+};
+use sage_graph::{
+    Action, AlwaysSame, ControlPathSet, DedupConfig, LayoutJudge, PerceptualHashJudge, Screen,
+    ScreenDeduper, Screenshot, VisualJudge,
+};
+
+/// One in-app observation with a screenshot.
+struct Seen {
+    truth: String,
+    activity: String,
+    package: String,
+    paths: ControlPathSet,
+    shot: Screenshot,
+}
+
+/// The simulator, recording every observation and its truth.
+struct Recorder {
+    inner: SimDevice,
+    seen: Vec<Seen>,
+}
+
+impl Device for Recorder {
+    fn app_package(&self) -> &str {
+        self.inner.app_package()
+    }
+    fn screen_size(&self) -> (u32, u32) {
+        self.inner.screen_size()
+    }
+    fn observe(&mut self) -> Result<Observation, DeviceError> {
+        let o = self.inner.observe()?;
+        let truth = self.inner.observed_truth().map(|t| t.id.clone());
+        if let (Some(truth), Some(png), Ok(screen)) = (
+            truth,
+            o.screenshot.as_deref(),
+            Screen::parse(&o.xml, "<simulator>"),
+        ) {
+            self.seen.push(Seen {
+                truth,
+                activity: o.activity.clone().unwrap_or_default(),
+                package: screen.package().to_string(),
+                paths: screen.control_paths(),
+                shot: Screenshot::Bytes(png.into()),
+            });
+        }
+        Ok(o)
+    }
+    fn perform(&mut self, action: &Action) -> Result<(), DeviceError> {
+        self.inner.perform(action)
+    }
+    fn restart_app(&mut self) -> Result<(), DeviceError> {
+        self.inner.restart_app()
+    }
+}
+
+/// The layout judge keeps every recapture of one truth screen together (feeds whose
+/// items changed, detail pages of different items) and tells apart structurally alike
+/// screens of another layout that the perceptual hash merges.
+#[test]
+fn layout_judge_merges_recaptures_and_splits_other_layouts() {
+    let app = Arc::new(generate(1, sage_explore::DEFAULT_SCREENS).unwrap());
+    let package = app.package.clone();
+    let mut dev = Recorder {
+        inner: SimDevice::shared(app, 1).with_screenshots(true),
+        seen: Vec::new(),
+    };
+    let size = dev.screen_size();
+    let mut explorer = Explorer::new(
+        Policy::Sage,
+        1,
+        &package,
+        RunConfig::with_budget(400),
+        Budgets::default(),
+        Box::new(HeuristicAnnotator),
+        ScreenDeduper::new(DedupConfig::default(), Box::new(AlwaysSame)),
+        size,
+    )
+    .unwrap();
+    while explorer.step(&mut dev).unwrap() {}
+    let (layout, hash) = (LayoutJudge::default(), PerceptualHashJudge::default());
+    let tau = DedupConfig::default().tau_xml;
+    let (mut one, mut two, mut split, mut only_layout_splits) = (0, 0, 0, 0);
+    let mut dynamic_pairs = 0;
+    for (i, a) in dev.seen.iter().enumerate() {
+        for b in &dev.seen[..i] {
+            if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
+            {
+                continue;
+            }
+            let l = layout.same(Some(&b.shot), Some(&a.shot)).unwrap();
+            if a.truth == b.truth {
+                one += 1;
+                assert!(l, "{} recaptured: layouts judged different", a.truth);
+                if a.shot != b.shot {
+                    dynamic_pairs += 1;
+                }
+            } else {
+                two += 1;
+                if !l {
+                    split += 1;
+                    if hash.same(Some(&b.shot), Some(&a.shot)).unwrap() {
+                        only_layout_splits += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        dynamic_pairs > 100,
+        "{dynamic_pairs} recaptures whose pixels changed (of {one})"
+    );
+    assert!(two > 0 && split * 2 > two, "{split} of {two} told apart");
+    assert!(
+        only_layout_splits > 0,
+        "no pair that the perceptual hash merges is told apart ({split} of {two})"
+    );
+}

@@ -1,0 +1,325 @@
+//! The layout judge: are two screenshots one screen, judged on the geometry of their
+//! panels rather than on their text or colours?
+//!
+//! Screens that pass the structural check (same package and activity, S_xml >= tau_xml)
+//! but are different functional screens mostly differ in *layout*: a settings page with
+//! two rows against one with three, a dialog whose button sits lower, a form with one
+//! field more. Recaptures of one screen keep their layout while their text changes (feed
+//! items, counters, the item shown by a detail page). A perceptual hash of the whole
+//! image mixes the two: text bars move many gradient bits, a missing row moves few. The
+//! layout signature keeps only the first.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::sync::Mutex;
+
+use crate::dedup::{PerceptualHashJudge, Screenshot, VisualJudge};
+use crate::error::{GraphError, Result};
+
+/// Columns of the layout grid (a 1080-pixel-wide screen gives 60-pixel cells).
+const COLS: usize = 18;
+/// Rows of the layout grid (a 1920-pixel-tall screen gives 60-pixel cells).
+const ROWS: usize = 32;
+/// Bits of a signature: one per pair of horizontally or vertically neighbouring cells.
+pub const LAYOUT_BITS: u32 = ((COLS - 1) * ROWS + COLS * (ROWS - 1)) as u32;
+const WORDS: usize = (LAYOUT_BITS as usize).div_ceil(64);
+
+/// A layout signature: one bit per pair of neighbouring grid cells, set when the two
+/// cells share their dominant colour.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct LayoutSignature([u64; WORDS]);
+
+impl fmt::Debug for LayoutSignature {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let ones: u32 = self.0.iter().map(|w| w.count_ones()).sum();
+        write!(
+            f,
+            "LayoutSignature({ones} of {LAYOUT_BITS} neighbour pairs alike)"
+        )
+    }
+}
+
+impl LayoutSignature {
+    /// The signature of a decoded image.
+    ///
+    /// The image is cut into an 18 x 32 grid (whatever its resolution); each cell gets its
+    /// dominant colour (the most frequent colour at 5 bits per channel, over every second
+    /// pixel in each direction). Only *whether neighbouring cells share it* is kept, so
+    /// the signature does not depend on which colours a screen uses (palette, accent,
+    /// dark mode), only on where one surface ends and the next begins. Text covers less
+    /// than half of a cell on a phone screen, so it does not change a cell's dominant
+    /// colour; a panel, card, button or dialog edge does.
+    ///
+    /// # Complexity
+    /// O(width x height / 4) pixel reads.
+    pub fn of_image(img: &image::DynamicImage) -> Self {
+        let rgb = img.to_rgb8();
+        let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+        let mut dominant = [0u32; COLS * ROWS];
+        let mut counts: HashMap<u32, u32> = HashMap::new();
+        for r in 0..ROWS {
+            for c in 0..COLS {
+                counts.clear();
+                let (x0, x1) = (c * w / COLS, (c + 1) * w / COLS);
+                let (y0, y1) = (r * h / ROWS, (r + 1) * h / ROWS);
+                for y in (y0..y1).step_by(2) {
+                    for x in (x0..x1).step_by(2) {
+                        // Both bounds are below the image size, which fits u32.
+                        #[allow(clippy::cast_possible_truncation)]
+                        let p = rgb.get_pixel(x as u32, y as u32).0;
+                        let q = (u32::from(p[0]) >> 3) << 10
+                            | (u32::from(p[1]) >> 3) << 5
+                            | u32::from(p[2]) >> 3;
+                        *counts.entry(q).or_default() += 1;
+                    }
+                }
+                // Ties go to the larger colour value, so the choice is deterministic.
+                dominant[r * COLS + c] = counts
+                    .iter()
+                    .max_by_key(|(k, v)| (**v, **k))
+                    .map_or(u32::MAX, |(k, _)| *k);
+            }
+        }
+        let mut words = [0u64; WORDS];
+        let mut bit = 0usize;
+        let mut push = |alike: bool| {
+            if alike {
+                words[bit / 64] |= 1 << (bit % 64);
+            }
+            bit += 1;
+        };
+        for r in 0..ROWS {
+            for c in 0..COLS {
+                let i = r * COLS + c;
+                if c + 1 < COLS {
+                    push(dominant[i] == dominant[i + 1]);
+                }
+                if r + 1 < ROWS {
+                    push(dominant[i] == dominant[i + COLS]);
+                }
+            }
+        }
+        LayoutSignature(words)
+    }
+
+    /// The number of neighbour pairs (of [`LAYOUT_BITS`]) on which two signatures
+    /// disagree: where one screen has a surface edge and the other has none.
+    pub fn distance(&self, other: &LayoutSignature) -> u32 {
+        self.0
+            .iter()
+            .zip(&other.0)
+            .map(|(a, b)| (a ^ b).count_ones())
+            .sum()
+    }
+}
+
+/// A visual judge on the layout of the two screenshots: they are the same screen when
+/// their [`LayoutSignature`]s disagree on at most [`LayoutJudge::max_distance`] neighbour
+/// pairs (default [`LayoutJudge::DEFAULT_MAX_DISTANCE`] of [`LAYOUT_BITS`]).
+///
+/// What it relies on: a functional screen keeps the geometry of its surfaces (bars,
+/// cards, rows, buttons, dialog panels) between visits, and text, which is what changes
+/// between visits, is small against a 60-pixel cell. It ignores colours as such, and
+/// therefore cannot tell apart two screens of one layout whose text alone differs (two
+/// confirm dialogs of the same size with different messages): telling those apart needs
+/// reading the text, which is a model-based judge's work.
+///
+/// A backstop on the whole picture goes with it: the 256-bit perceptual hashes of the two
+/// screenshots must also be within [`LayoutJudge::DEFAULT_MAX_HASH_DISTANCE`] bits, far
+/// looser than [`PerceptualHashJudge`]'s own threshold (recaptures with heavy dynamic
+/// content reach 69 bits on the simulator), so that two pages of one layout that look
+/// wholly different stay apart (Wikipedia's Settings and Developer settings: layout
+/// distance 12, hash distance 88).
+///
+/// When either screenshot is missing it agrees (structure decides). Signatures and hashes
+/// are cached by content (or file path).
+pub struct LayoutJudge {
+    max_distance: u32,
+    hash: PerceptualHashJudge,
+    cache: Mutex<HashMap<u64, LayoutSignature>>,
+}
+
+impl fmt::Debug for LayoutJudge {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("LayoutJudge")
+            .field("max_distance", &self.max_distance)
+            .field("max_hash_distance", &self.hash.max_distance())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Default for LayoutJudge {
+    fn default() -> Self {
+        Self::new(Self::DEFAULT_MAX_DISTANCE)
+    }
+}
+
+impl LayoutJudge {
+    /// Default threshold in neighbour pairs (of 1102), from measurement (docs/graph.md
+    /// "The visual judge"): on simulated apps every pair of observations of one truth
+    /// screen that passes the structural check is at distance 0, different screens of
+    /// another layout at 38 and more; on the real DroidBot screenshots (JPEG) the
+    /// recaptures that must merge are at most 18 apart (QQ Music's feedback form before
+    /// and after typing).
+    pub const DEFAULT_MAX_DISTANCE: u32 = 24;
+
+    /// Default backstop in perceptual-hash bits (of 256): above every recapture measured
+    /// (69 bits on the simulator, 39 on the real DroidBot pairs), below Wikipedia's
+    /// Settings / Developer settings (88).
+    pub const DEFAULT_MAX_HASH_DISTANCE: u32 = 72;
+
+    /// A judge that accepts up to `max_distance` disagreeing neighbour pairs (and the
+    /// default hash backstop).
+    pub fn new(max_distance: u32) -> Self {
+        Self::with_hash_backstop(max_distance, Self::DEFAULT_MAX_HASH_DISTANCE)
+    }
+
+    /// A judge with both thresholds: layout distance at most `max_distance` and
+    /// perceptual-hash distance at most `max_hash_distance` (256 disables the backstop).
+    pub fn with_hash_backstop(max_distance: u32, max_hash_distance: u32) -> Self {
+        LayoutJudge {
+            max_distance,
+            hash: PerceptualHashJudge::new(max_hash_distance),
+            cache: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The hash backstop in bits.
+    pub fn max_hash_distance(&self) -> u32 {
+        self.hash.max_distance()
+    }
+
+    /// The threshold in neighbour pairs.
+    pub fn max_distance(&self) -> u32 {
+        self.max_distance
+    }
+
+    /// The layout distance between two screenshots (see [`LayoutSignature::distance`]).
+    pub fn distance(&self, a: &Screenshot, b: &Screenshot) -> Result<u32> {
+        Ok(self.signature(a)?.distance(&self.signature(b)?))
+    }
+
+    /// The signature of one screenshot (decoded once, then cached).
+    pub fn signature(&self, shot: &Screenshot) -> Result<LayoutSignature> {
+        let key = cache_key(shot);
+        if let Some(s) = self.cache.lock().ok().and_then(|c| c.get(&key).copied()) {
+            return Ok(s);
+        }
+        let bytes = shot.bytes()?;
+        let img = image::load_from_memory(&bytes).map_err(|e| GraphError::Judge {
+            message: format!("{}: cannot decode screenshot: {e}", describe(shot)),
+        })?;
+        let s = LayoutSignature::of_image(&img);
+        if let Ok(mut c) = self.cache.lock() {
+            c.insert(key, s);
+        }
+        Ok(s)
+    }
+}
+
+/// A stable cache key: XXH3 of the bytes, or of the path for files (as the hash judge's).
+fn cache_key(shot: &Screenshot) -> u64 {
+    match shot {
+        Screenshot::Bytes(b) => xxhash_rust::xxh3::xxh3_64(b),
+        Screenshot::File(p) => {
+            xxhash_rust::xxh3::xxh3_64_with_seed(p.to_string_lossy().as_bytes(), 1)
+        }
+    }
+}
+
+/// Where a screenshot came from, for messages.
+fn describe(shot: &Screenshot) -> String {
+    match shot {
+        Screenshot::Bytes(b) => format!("<{} bytes of image data>", b.len()),
+        Screenshot::File(p) => p.display().to_string(),
+    }
+}
+
+impl VisualJudge for LayoutJudge {
+    fn same(&self, existing: Option<&Screenshot>, observed: Option<&Screenshot>) -> Result<bool> {
+        match (existing, observed) {
+            (Some(a), Some(b)) => Ok(self.distance(a, b)? <= self.max_distance
+                && self.hash.distance(a, b)? <= self.hash.max_distance()),
+            _ => Ok(true),
+        }
+    }
+
+    fn name(&self) -> &'static str {
+        "layout"
+    }
+}
+
+/// The judges a run can be asked for by name: `layout` (the default with screenshots),
+/// `phash` ([`PerceptualHashJudge`]) and `always-same` (XML only).
+pub const JUDGE_NAMES: [&str; 3] = ["layout", "phash", "always-same"];
+
+/// The judge of that name (see [`JUDGE_NAMES`]) with its default threshold, or `None`.
+pub fn judge_by_name(name: &str) -> Option<Box<dyn VisualJudge>> {
+    match name {
+        "layout" => Some(Box::new(LayoutJudge::default())),
+        "phash" => Some(Box::new(PerceptualHashJudge::default())),
+        "always-same" | "xml" => Some(Box::new(crate::AlwaysSame)),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn img(f: impl Fn(u32, u32) -> [u8; 3]) -> image::DynamicImage {
+        image::DynamicImage::ImageRgb8(image::RgbImage::from_fn(360, 640, |x, y| {
+            image::Rgb(f(x, y))
+        }))
+    }
+
+    #[test]
+    fn colours_do_not_matter_edges_do() {
+        // One card on a background, in two palettes: the same layout.
+        let card = |bg: [u8; 3], fg: [u8; 3]| {
+            img(move |x, y| {
+                if (20..340).contains(&x) && (100..300).contains(&y) {
+                    fg
+                } else {
+                    bg
+                }
+            })
+        };
+        let a = LayoutSignature::of_image(&card([230, 240, 250], [255, 255, 255]));
+        let b = LayoutSignature::of_image(&card([30, 30, 30], [90, 20, 20]));
+        assert_eq!(a.distance(&b), 0);
+        // Short text strokes inside the card do not move it either.
+        let texted = img(|x, y| {
+            let in_card = (20..340).contains(&x) && (100..300).contains(&y);
+            let stroke = in_card && (150..158).contains(&y) && (40..40 + (x / 7) % 60).contains(&x);
+            if stroke {
+                [60, 60, 60]
+            } else if in_card {
+                [255, 255, 255]
+            } else {
+                [230, 240, 250]
+            }
+        });
+        assert_eq!(a.distance(&LayoutSignature::of_image(&texted)), 0);
+        // A taller card is another layout.
+        let tall = img(|x, y| {
+            if (20..340).contains(&x) && (100..420).contains(&y) {
+                [255, 255, 255]
+            } else {
+                [230, 240, 250]
+            }
+        });
+        assert!(a.distance(&LayoutSignature::of_image(&tall)) > LayoutJudge::DEFAULT_MAX_DISTANCE);
+    }
+
+    #[test]
+    fn judges_by_name() {
+        for n in JUDGE_NAMES {
+            assert_eq!(
+                judge_by_name(n).map(|j| j.name().to_string()),
+                Some(n.to_string())
+            );
+        }
+        assert!(judge_by_name("nope").is_none());
+    }
+}
