@@ -33,8 +33,8 @@ pub use output::{curve_csv, events_jsonl, files, load_run, save_run};
 pub use region::{HeuristicAnnotator, RegionAnnotator, RegionMap};
 pub use sage::{Budgets, Frontier, SageExplorer, SageState};
 pub use session::{
-    CurvePoint, EVENTS_FORMAT_VERSION, Event, EventRecord, Here, Landing, OFFLINE_WAITS, RunConfig,
-    RunStats, Session, SessionState,
+    CurvePoint, EVENTS_FORMAT_VERSION, Event, EventRecord, Here, Landing, OFFLINE_WAITS,
+    RecoveryMoves, RunConfig, RunStats, Session, SessionState,
 };
 pub use simrun::{Mark, SimRunReport, SimRunSettings, explore_sim, recorded_settings};
 

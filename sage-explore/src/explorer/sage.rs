@@ -348,6 +348,9 @@ impl SageExplorer {
             self.state.reopened = false;
             self.state.route.clear();
             let landed = l.here.screen();
+            if landed.is_none() {
+                return self.recover_after_explore(s, dev, id, &cand);
+            }
             if cand.region == Region::Homogeneous {
                 self.record_outcome(id, &cand, landed);
             }
@@ -359,25 +362,7 @@ impl SageExplorer {
                     let at = self.state.stack.iter().rposition(|x| *x == to).unwrap_or(0);
                     self.state.stack.truncate(at);
                 }
-                Some(_) => self.state.stack.push(id),
-                None => {
-                    // The app crashed, froze or was left: the control may not have been
-                    // reached at all. Give it another chance (MAX_ATTEMPTS performs in
-                    // all).
-                    if cand.attempts < MAX_ATTEMPTS {
-                        let f = self.state.frontiers.entry(id.0).or_default();
-                        if let Some(c) = f.candidates.iter_mut().find(|c| c.key == cand.key) {
-                            c.tried = false;
-                        }
-                        if let Some(u) = f.used.get_mut(&group_key(&cand)) {
-                            *u = u.saturating_sub(1);
-                        }
-                        if cand.region == Region::Navigation {
-                            self.state.nav_tried.remove(&cand.key);
-                        }
-                    }
-                    return self.recover_in_place(s, dev, id);
-                }
+                Some(_) | None => self.state.stack.push(id),
             }
             return Ok(true);
         }
@@ -393,16 +378,27 @@ impl SageExplorer {
             let Some(l) = s.act(dev, &Action::Back, None, "back")? else {
                 return Ok(false);
             };
-            if l.here.screen() != Some(parent) {
+            let mut landed = l.here.clone();
+            if landed.screen().is_none() {
+                // A system dialog over the app after the BACK (an ANR), a crash, a dump
+                // that kept failing. Dismissed without a BACK or a restart, the app is as
+                // the BACK left it: the landing is the screen now shown.
+                let stack = std::mem::take(&mut self.state.stack);
+                if s.recover(dev)?.is_none() {
+                    return Ok(false);
+                }
+                if s.last_recovery().app_untouched() {
+                    self.state.stack = stack;
+                    landed = s.here().clone();
+                }
+            }
+            if landed.screen() != Some(parent) {
                 s.state.stats.unexpected_backs += 1;
                 s.log(Event::Unexpected {
                     expected: parent,
-                    landed: l.here.clone(),
+                    landed,
                 });
                 self.state.stack.clear();
-                if l.here.screen().is_none() {
-                    return Ok(s.recover(dev)?.is_some());
-                }
             }
             return Ok(true);
         }
@@ -522,24 +518,54 @@ impl SageExplorer {
         Ok(true)
     }
 
-    /// Recovers after a move from `id` that left the app or lost the position (a crash,
-    /// an ANR dialog, a dump that kept failing). When the run gets back into the app
-    /// without a restart, the app's back stack is what it was: the walk-down stack is
-    /// kept, as after an ordinary move to where the device now is. Returns `false` when
-    /// the budget is spent.
-    fn recover_in_place(
+    /// Recovers after an explored control `cand` of `id` left the app or lost the
+    /// position (a crash, a system dialog, another app, a dump that kept failing), and
+    /// settles what the control did:
+    ///
+    /// - back in the app without a BACK or a restart (a system dialog dismissed, a dump
+    ///   taken again) on another screen: the app is as the control left it, so that
+    ///   screen is the control's landing (the session records the transition) and the
+    ///   walk-down stack holds as after an ordinary move;
+    /// - back by a BACK from another app, nothing else: the control opens that app; it
+    ///   was performed and is not tried again;
+    /// - otherwise (a crash, a restart, back on `id` itself): the control may not have
+    ///   been reached at all; it gets another chance, [`MAX_ATTEMPTS`] performs in all.
+    ///
+    /// Returns `false` when the budget is spent.
+    fn recover_after_explore(
         &mut self,
         s: &mut Session,
         dev: &mut dyn Device,
         id: ScreenId,
+        cand: &Candidate,
     ) -> ExploreResult<bool> {
         let mut stack = std::mem::take(&mut self.state.stack);
-        let restarts = s.state.stats.restarts;
         if s.recover(dev)?.is_none() {
             return Ok(false);
         }
-        if s.state.stats.restarts == restarts {
-            match s.here().screen() {
+        let moves = s.last_recovery();
+        let back_in = s.here().screen();
+        let landed = back_in.filter(|to| *to != id && moves.app_untouched());
+        let opens_another_app = moves.restarts == 0 && moves.dialog_taps == 0 && moves.backs > 0;
+        if cand.region == Region::Homogeneous {
+            self.record_outcome(id, cand, landed);
+        }
+        if landed.is_none() && !opens_another_app && cand.attempts < MAX_ATTEMPTS {
+            let f = self.state.frontiers.entry(id.0).or_default();
+            if let Some(c) = f.candidates.iter_mut().find(|c| c.key == cand.key) {
+                c.tried = false;
+            }
+            if let Some(u) = f.used.get_mut(&group_key(cand)) {
+                *u = u.saturating_sub(1);
+            }
+            if cand.region == Region::Navigation {
+                self.state.nav_tried.remove(&cand.key);
+            }
+        }
+        // Without a restart the app's back stack is what it was: keep the walk-down
+        // stack, as after an ordinary move to where the device now is.
+        if moves.restarts == 0 {
+            match back_in {
                 Some(to) if to == id => self.state.stack = stack,
                 Some(to) => {
                     if let Some(at) = stack.iter().rposition(|x| *x == to) {

@@ -200,6 +200,26 @@ pub struct Landing {
     pub new: bool,
 }
 
+/// The device actions the last [`Session::recover`] took to get back into the app.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RecoveryMoves {
+    /// Buttons of system dialogs tapped (an "isn't responding" dialog's Wait, a
+    /// permission dialog's Allow).
+    pub dialog_taps: u32,
+    /// BACKs pressed on a foreign screen (another app in the foreground).
+    pub backs: u32,
+    /// App restarts.
+    pub restarts: u32,
+}
+
+impl RecoveryMoves {
+    /// Whether the app was left as it was: no BACK and no restart, at most system
+    /// dialogs dismissed over it.
+    pub fn app_untouched(&self) -> bool {
+        self.backs == 0 && self.restarts == 0
+    }
+}
+
 /// The serialisable part of a run (everything except the device and the deduper).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SessionState {
@@ -237,6 +257,13 @@ pub struct Session {
     rechecks: u32,
     /// Whether a device action happened since the last dump.
     acted: bool,
+    /// The last in-app action, when its landing was outside the app or unknown (a
+    /// system dialog over the app, a crash, a dump that kept failing): where it was
+    /// performed, what and its region. Its landing is known once the run is back in
+    /// the app without having touched it ([`RecoveryMoves::app_untouched`]).
+    left_by: Option<(ScreenId, Action, Option<Region>)>,
+    /// What the last [`Session::recover`] did.
+    last_recovery: RecoveryMoves,
     package: String,
 }
 
@@ -291,6 +318,8 @@ impl Session {
             last_xml: String::new(),
             rechecks: 0,
             acted: false,
+            left_by: None,
+            last_recovery: RecoveryMoves::default(),
             package: app_package.to_string(),
         }
     }
@@ -321,6 +350,8 @@ impl Session {
             last_xml: String::new(),
             rechecks: 0,
             acted: false,
+            left_by: None,
+            last_recovery: RecoveryMoves::default(),
             package,
         })
     }
@@ -356,6 +387,11 @@ impl Session {
     /// Foreground activity of the last good dump, when the device reported one.
     pub fn current_activity(&self) -> Option<&str> {
         self.activity.as_deref()
+    }
+
+    /// The device actions the last [`Session::recover`] took.
+    pub fn last_recovery(&self) -> RecoveryMoves {
+        self.last_recovery
     }
 
     /// Appends an event to the log.
@@ -629,6 +665,7 @@ impl Session {
                         if matches!(l.here, Here::Outside { .. }) {
                             self.state.stats.left_app += 1;
                         }
+                        self.left_by = None;
                         self.push_curve();
                         return Ok(Some(l));
                     }
@@ -691,6 +728,10 @@ impl Session {
         if matches!(landing.here, Here::Outside { .. }) {
             self.state.stats.left_app += 1;
         }
+        self.left_by = match from {
+            Some(f) if landing.here.screen().is_none() => Some((f, action.clone(), region)),
+            _ => None,
+        };
         self.push_curve();
         Ok(Some(landing))
     }
@@ -739,6 +780,7 @@ impl Session {
             }
             self.state.stats.steps += 1;
             self.state.stats.restarts += 1;
+            self.left_by = None;
             self.log(Event::Restart {
                 reason: reason.to_string(),
             });
@@ -786,22 +828,48 @@ impl Session {
     /// Brings the device back into the app from outside or an unknown state: dismisses
     /// an "isn't responding" dialog with Wait, presses BACK once on a foreign screen
     /// (an ad that opened another app), restarts otherwise. Returns `None` when the
-    /// budget is spent.
+    /// budget is spent; [`Session::last_recovery`] tells what it did.
+    ///
+    /// When the run gets back without a BACK or a restart (a system dialog dismissed, a
+    /// failed dump taken again), the app was left as the last in-app action made it: the
+    /// screen now shown is that action's landing, and its transition is recorded as
+    /// for any action (executed, and its landing observed).
     pub fn recover(&mut self, dev: &mut dyn Device) -> ExploreResult<Option<Landing>> {
         let mut backs = 0;
+        self.last_recovery = RecoveryMoves::default();
         if self.state.here.screen().is_some() {
             return Ok(Some(Landing {
                 here: self.state.here.clone(),
                 new: false,
             }));
         }
+        let mut left_by = self.left_by.take();
+        let restarts = self.state.stats.restarts;
         loop {
+            self.last_recovery.restarts =
+                u32::try_from(self.state.stats.restarts - restarts).unwrap_or(u32::MAX);
             match self.state.here.clone() {
-                Here::Screen { .. } => {
+                Here::Screen { id } => {
                     self.state.stats.faults_recovered += 1;
                     self.log(Event::Recovered {
                         what: "left the app".into(),
                     });
+                    if let Some((from, action, region)) = left_by.take() {
+                        if self.last_recovery.app_untouched() && from != id {
+                            self.graph.add_transition(
+                                from,
+                                id,
+                                Transition {
+                                    action,
+                                    region,
+                                    seen: 1,
+                                    executed: true,
+                                    verified: true,
+                                },
+                            );
+                            self.push_curve();
+                        }
+                    }
                     return Ok(Some(Landing {
                         here: self.state.here.clone(),
                         new: false,
@@ -835,11 +903,13 @@ impl Session {
                         let action = Action::Tap {
                             target: sage_graph::Target::of(&screen, node),
                         };
+                        self.last_recovery.dialog_taps += 1;
                         if self.act(dev, &action, None, "recover")?.is_none() {
                             return Ok(None);
                         }
                     } else if backs == 0 && !package.contains("launcher") && !package.is_empty() {
                         backs += 1;
+                        self.last_recovery.backs += 1;
                         if self.act(dev, &Action::Back, None, "recover")?.is_none() {
                             return Ok(None);
                         }

@@ -186,6 +186,80 @@ fn faults_are_survived() {
     );
 }
 
+/// A tap followed by an "isn't responding" dialog was performed: once Wait dismissed the
+/// dialog, the screen shown is its landing. The transition is recorded then, and the
+/// control is not performed again (it was, twice, before: MAX_ATTEMPTS).
+#[test]
+fn a_tap_answered_by_an_anr_dialog_counts_once_with_its_landing() {
+    let sim = app(4);
+    let dir = tempfile::tempdir().unwrap();
+    let anr = FaultConfig::none().with(sage_explore::FaultKind::Anr, 0.3);
+    let report = run(&sim, Policy::Sage, 300, anr, Some(dir.path()));
+    assert!(report.all_edges_executed);
+    let cp = load_run(dir.path()).unwrap();
+    let events: Vec<&Event> = cp.session.events.iter().map(|e| &e.event).collect();
+    let mut episodes = 0;
+    for (i, e) in events.iter().enumerate() {
+        let Event::Act {
+            from: Some(from),
+            action,
+            purpose,
+            ..
+        } = e
+        else {
+            continue;
+        };
+        if purpose != "explore" {
+            continue;
+        }
+        // The explore tap's first dump shows the dialog, the next action is the Wait,
+        // and its dump is in the app on another screen.
+        let mut rest = events[i + 1..].iter();
+        let Some(Event::Observe { package, .. }) =
+            rest.find(|e| matches!(e, Event::Observe { .. }))
+        else {
+            continue;
+        };
+        if package != "android" {
+            continue;
+        }
+        let Some(Event::Act { purpose, .. }) = rest.find(|e| matches!(e, Event::Act { .. })) else {
+            continue;
+        };
+        if purpose != "recover" {
+            continue;
+        }
+        let Some(Event::Observe {
+            screen: Some(to), ..
+        }) = rest.find(|e| matches!(e, Event::Observe { .. }))
+        else {
+            continue;
+        };
+        if to == from {
+            continue;
+        }
+        episodes += 1;
+        assert!(
+            cp.graph.transitions.iter().any(|t| t.from == *from
+                && t.to == *to
+                && t.transition.action.signature() == action.signature()),
+            "no edge {from:?} -> {to:?} after the dialog"
+        );
+        let again = events[i + 1..].iter().any(|e| {
+            matches!(e, Event::Act { from: Some(f), action: b, purpose, .. }
+                if f == from && purpose == "explore" && b == action)
+        });
+        assert!(
+            !again,
+            "{action:?} on {from:?} was explored again after its landing was seen"
+        );
+    }
+    assert!(
+        episodes >= 3,
+        "only {episodes} taps were answered by a dialog"
+    );
+}
+
 #[test]
 fn resume_continues_to_the_new_total() {
     let a = app(8);
