@@ -65,9 +65,28 @@ pub struct AdbDevice {
     notes: Vec<String>,
 }
 
+/// Whether adb refused a request because the device cannot be reached for now (`device
+/// offline`, `device 'X' not found`, `no devices/emulators found`): the request never
+/// reached the device, so nothing was done on it. An open device that disappears this
+/// way was unplugged, or its adb connection or emulator restarts.
+fn unreachable(e: &AdbError) -> bool {
+    let AdbError::Refused { message, .. } = e else {
+        return false;
+    };
+    let m = message.to_ascii_lowercase();
+    m.contains("device offline")
+        || (m.contains("device") && m.contains("not found"))
+        || m.contains("no devices/emulators found")
+}
+
+/// adb's errors as device errors: an unreachable device is [`DeviceError::Offline`] (an
+/// action it refused costs the run no step), other retryable failures are
+/// [`DeviceError::Transient`], the rest [`DeviceError::Fatal`].
 #[allow(clippy::needless_pass_by_value)] // used as `.map_err(map_err)`
 fn map_err(e: AdbError) -> DeviceError {
-    if e.is_transient() {
+    if unreachable(&e) {
+        DeviceError::Offline(e.to_string())
+    } else if e.is_transient() {
         DeviceError::Transient(e.to_string())
     } else {
         DeviceError::Fatal(e.to_string())
@@ -574,6 +593,44 @@ mod tests {
         let notes = dev.take_notes().join("\n");
         assert!(notes.contains("after 1 retries"), "{notes}");
         assert!(notes.contains("brought the old task forward"), "{notes}");
+    }
+
+    #[test]
+    fn an_unreachable_device_is_offline_other_failures_keep_their_kind() {
+        let refused = |message: &str| AdbError::Refused {
+            service: "host:transport:emulator-5554".into(),
+            message: message.into(),
+        };
+        for message in [
+            "device offline",
+            "device 'emulator-5554' not found",
+            "no devices/emulators found",
+            "error: device not found",
+        ] {
+            let e = map_err(refused(message));
+            assert!(
+                matches!(&e, DeviceError::Offline(m) if m.contains(message)),
+                "{message}: {e:?}"
+            );
+            assert!(e.is_transient() && e.is_offline());
+        }
+        // Still reachable, but not ready: worth retrying, and each attempt is a step.
+        for message in ["device still connecting", "device still authorizing"] {
+            let e = map_err(refused(message));
+            assert!(matches!(e, DeviceError::Transient(_)), "{message}: {e:?}");
+        }
+        let io = AdbError::Io {
+            service: "shell:uiautomator dump".into(),
+            source: std::io::Error::new(std::io::ErrorKind::TimedOut, "timed out"),
+        };
+        assert!(matches!(map_err(io), DeviceError::Transient(_)));
+        let e = map_err(refused("closed"));
+        assert!(matches!(e, DeviceError::Fatal(_)), "{e:?}");
+        let e = map_err(AdbError::Protocol {
+            service: "host:version".into(),
+            answer: "HTTP".into(),
+        });
+        assert!(matches!(e, DeviceError::Fatal(_)), "{e:?}");
     }
 
     #[test]
