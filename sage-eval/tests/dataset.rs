@@ -235,8 +235,8 @@ fn perturbed(app: &App) -> Vec<PerturbedPrior> {
                 operator: op,
                 label: op.label(),
                 trusted,
-                prior: p,
-                source: src.clone(),
+                prior: p.into(),
+                source: src.clone().into(),
                 donor,
                 seed: 7,
             });
@@ -688,7 +688,7 @@ fn priors_that_disagree_with_the_graph_are_reported() {
     let app = generated_app();
     let mut records = perturbed(&app);
     for r in records.iter_mut().filter(|r| r.source.id == "task2") {
-        r.source.steps[1].edge = 99;
+        std::sync::Arc::make_mut(&mut r.source).steps[1].edge = 99;
     }
     let mut b = DatasetBuilder::new(config(
         PromptVariant::FullCot,

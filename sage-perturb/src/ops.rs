@@ -2,6 +2,7 @@
 
 use std::collections::HashSet;
 use std::fmt::Write as _;
+use std::sync::Arc;
 
 use petgraph::graph::EdgeIndex;
 use petgraph::visit::EdgeRef;
@@ -151,6 +152,9 @@ impl Trie {
 pub struct Perturber<'a, R = RuleRephraser> {
     graph: &'a UiGraph,
     priors: &'a [Prior],
+    /// `priors`, shared: every record of a prior of `priors` points at one copy of it as
+    /// its source (and, under T0, as the perturbed prior too) instead of cloning it.
+    shared: Vec<Arc<Prior>>,
     config: PerturbConfig,
     rephraser: R,
     /// Described step of every transition, by index.
@@ -199,7 +203,8 @@ impl<'a> Perturber<'a, RuleRephraser> {
     /// inserted and walked steps, and the [`RuleRephraser`].
     ///
     /// # Complexity
-    /// O(V + E + total prior steps), plus describing each transition once.
+    /// O(V + E + total prior steps), plus describing each transition once and one copy of
+    /// every prior (shared by all the records made from it).
     pub fn new(graph: &'a UiGraph, priors: &'a [Prior], config: PerturbConfig) -> Result<Self> {
         Self::with_parts(
             graph,
@@ -263,6 +268,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
         Ok(Perturber {
             graph,
             priors,
+            shared: priors.iter().cloned().map(Arc::new).collect(),
             config,
             rephraser,
             steps,
@@ -300,14 +306,31 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
         }
     }
 
+    /// The shared copy of `prior` when it is one of the perturber's priors (the same
+    /// object, not an equal one), else a new one.
+    fn shared_source(&self, prior: &Prior) -> Arc<Prior> {
+        let range = self.priors.as_ptr_range();
+        let at = std::ptr::from_ref(prior);
+        if range.contains(&at) {
+            // In range of the slice, so a whole element of it: the offset is its index.
+            let i = (at as usize - range.start as usize) / std::mem::size_of::<Prior>();
+            if let Some(p) = self.shared.get(i) {
+                return Arc::clone(p);
+            }
+        }
+        Arc::new(prior.clone())
+    }
+
     fn record(
+        &self,
         source: &Prior,
         op: DriftOperator,
         run_seed: u64,
-        prior: Prior,
+        prior: Option<Prior>,
         trusted: Vec<usize>,
         donor: Option<String>,
     ) -> PerturbedPrior {
+        let shared = self.shared_source(source);
         PerturbedPrior {
             format_version: PERTURBED_FORMAT_VERSION,
             id: format!("{}/t{}", source.id, op.k()),
@@ -315,8 +338,9 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
             operator: op,
             label: op.label(),
             trusted,
-            prior,
-            source: source.clone(),
+            // `None`: the source itself (T0).
+            prior: prior.map_or_else(|| Arc::clone(&shared), Arc::new),
+            source: shared,
             donor,
             seed: run_seed,
         }
@@ -359,14 +383,9 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
             return Err(Self::not_applicable(op, prior, "the prior has no steps"));
         }
         match op {
-            DriftOperator::Identity => Ok(Self::record(
-                prior,
-                op,
-                run_seed,
-                prior.clone(),
-                (0..n).collect(),
-                None,
-            )),
+            DriftOperator::Identity => {
+                Ok(self.record(prior, op, run_seed, None, (0..n).collect(), None))
+            }
             DriftOperator::Rephrase => {
                 let goal = self.rephraser.rephrase(&prior.goal, &mut rng);
                 let steps = prior
@@ -383,7 +402,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
                     })
                     .collect();
                 let p = Self::with_steps(prior, goal, steps);
-                Ok(Self::record(prior, op, run_seed, p, (0..n).collect(), None))
+                Ok(self.record(prior, op, run_seed, Some(p), (0..n).collect(), None))
             }
             DriftOperator::SubPathDeletion => {
                 if n < 2 {
@@ -404,14 +423,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
                     .collect();
                 let kept = steps.len();
                 let p = Self::with_steps(prior, prior.goal.clone(), steps);
-                Ok(Self::record(
-                    prior,
-                    op,
-                    run_seed,
-                    p,
-                    (0..kept).collect(),
-                    None,
-                ))
+                Ok(self.record(prior, op, run_seed, Some(p), (0..kept).collect(), None))
             }
             DriftOperator::SuffixBranchReplacement => self.suffix_branch(prior, run_seed, &mut rng),
             DriftOperator::IrrelevantInsertion => self.insertion(prior, run_seed, &mut rng),
@@ -485,11 +497,11 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
             let mut steps: Vec<PriorStep> = prior.steps[..c].to_vec();
             steps.extend(q.steps[c..].iter().cloned());
             let p = Self::with_steps(prior, prior.goal.clone(), steps);
-            return Ok(Self::record(
+            return Ok(self.record(
                 prior,
                 op,
                 run_seed,
-                p,
+                Some(p),
                 (0..c).collect(),
                 Some(q.id.clone()),
             ));
@@ -558,14 +570,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
         }
         let donor = format!("walk:{}", walked.join(","));
         let p = Self::with_steps(prior, prior.goal.clone(), steps);
-        Ok(Self::record(
-            prior,
-            op,
-            run_seed,
-            p,
-            (0..c).collect(),
-            Some(donor),
-        ))
+        Ok(self.record(prior, op, run_seed, Some(p), (0..c).collect(), Some(donor)))
     }
 
     fn insertion(
@@ -648,7 +653,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
             }
         }
         let p = Self::with_steps(prior, prior.goal.clone(), steps);
-        Ok(Self::record(prior, op, run_seed, p, trusted, Some(donors)))
+        Ok(self.record(prior, op, run_seed, Some(p), trusted, Some(donors)))
     }
 
     fn other_goal(
@@ -717,14 +722,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
         let q = &self.priors[q as usize];
         let mut p = q.clone();
         p.id.clone_from(&prior.id);
-        Ok(Self::record(
-            prior,
-            op,
-            run_seed,
-            p,
-            Vec::new(),
-            Some(q.id.clone()),
-        ))
+        Ok(self.record(prior, op, run_seed, Some(p), Vec::new(), Some(q.id.clone())))
     }
 
     /// All six operators applied to `prior` (index = k); inapplicable ones are `Err`.

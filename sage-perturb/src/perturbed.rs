@@ -1,5 +1,7 @@
 //! The labelled output of the drift operators.
 
+use std::sync::Arc;
+
 use sage_prior::Prior;
 use serde::{Deserialize, Serialize};
 
@@ -115,10 +117,12 @@ pub struct PerturbedPrior {
     /// Indices (into `prior.steps`) of the steps that are still trustworthy. All steps
     /// for FOLLOW, a subset for PARTIAL, empty for IGNORE.
     pub trusted: Vec<usize>,
-    /// The perturbed prior the agent sees.
-    pub prior: Prior,
+    /// The perturbed prior the agent sees. Shared: under T0 it is the source itself, and
+    /// every record a [`Perturber`](crate::Perturber) makes from one of its priors points
+    /// at one copy of it (`Arc::make_mut` gives a private one to change).
+    pub prior: Arc<Prior>,
     /// The clean prior it came from (its goal and steps are the true task).
-    pub source: Prior,
+    pub source: Arc<Prior>,
     /// Id of the donor prior or path (T3, T4, T5), when one was used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub donor: Option<String>,

@@ -37,9 +37,9 @@ fn check(perturber: &Perturber<'_>, src: &Prior, r: &PerturbedPrior) {
     let op = r.operator;
     assert_eq!(r.k, op.k());
     assert_eq!(r.label, op.label(), "labels follow the table");
-    assert_eq!(&r.source, src);
+    assert_eq!(&*r.source, src);
     assert_eq!(r.id, format!("{}/t{}", src.id, op.k()));
-    let out = &r.prior;
+    let out = &*r.prior;
     let src_edges: Vec<u32> = src.edges().collect();
     let out_edges: Vec<u32> = out.edges().collect();
     assert!(!out.steps.is_empty());

@@ -3,6 +3,7 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use rand::Rng;
 use rand::seq::SliceRandom;
@@ -67,7 +68,7 @@ fn check_record(r: &PerturbedPrior) -> Result<(), String> {
 
 #[derive(Debug)]
 struct TaskRecords {
-    source: Prior,
+    source: Arc<Prior>,
     by_k: BTreeMap<u8, PerturbedPrior>,
 }
 
@@ -254,7 +255,7 @@ impl<'g> DatasetBuilder<'g> {
                 UnitKind::Graph { graph } => {
                     let rec = &self.tasks[&unit.task];
                     let (g, dir) = &self.graphs[graph];
-                    let mut source = rec.source.clone();
+                    let mut source = Prior::clone(&rec.source);
                     source.path = trajectory_path(&source)?;
                     let base = graph_steps(
                         &source,
@@ -738,8 +739,8 @@ mod tests {
                     operator: op,
                     label: op.label(),
                     trusted: Vec::new(),
-                    prior: p.clone(),
-                    source: p,
+                    prior: Arc::new(p.clone()),
+                    source: Arc::new(p),
                     donor: None,
                     seed: 0,
                 },
