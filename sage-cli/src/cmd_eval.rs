@@ -130,14 +130,9 @@ struct AgentArgs {
     out: PathBuf,
 }
 
+/// How predictions are scored: shared by `offline` and `compare`.
 #[derive(Debug, clap::Args)]
-struct OfflineArgs {
-    /// The test set, `DIR/test_samples.jsonl`.
-    #[arg(long)]
-    test: PathBuf,
-    /// The predictions, `preds.jsonl`.
-    #[arg(long)]
-    pred: PathBuf,
+struct ScoringArgs {
     /// Action matching preset: androidcontrol or aitw.
     #[arg(long, default_value = "androidcontrol", value_parser = parse_matcher)]
     matcher: MatcherPreset,
@@ -150,6 +145,24 @@ struct OfflineArgs {
     /// Bootstrap seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+}
+
+impl ScoringArgs {
+    fn bootstrap(&self) -> BootstrapConfig {
+        bootstrap_config(self.bootstrap, self.seed, self.episodes)
+    }
+}
+
+#[derive(Debug, clap::Args)]
+struct OfflineArgs {
+    /// The test set, `DIR/test_samples.jsonl`.
+    #[arg(long)]
+    test: PathBuf,
+    /// The predictions, `preds.jsonl`.
+    #[arg(long)]
+    pred: PathBuf,
+    #[command(flatten)]
+    scoring: ScoringArgs,
     /// Print the report as one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -169,18 +182,8 @@ struct CompareArgs {
     /// Predictions of system A, then of system B (exactly two).
     #[arg(long, num_args = 1, required = true)]
     pred: Vec<PathBuf>,
-    /// Action matching preset: androidcontrol or aitw.
-    #[arg(long, default_value = "androidcontrol", value_parser = parse_matcher)]
-    matcher: MatcherPreset,
-    /// Bootstrap replicates (0: none).
-    #[arg(long, default_value_t = DEFAULT_B)]
-    bootstrap: usize,
-    /// Resample whole episodes instead of steps.
-    #[arg(long)]
-    episodes: bool,
-    /// Bootstrap seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    scoring: ScoringArgs,
     /// Print the comparison as one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -379,8 +382,8 @@ fn system_name(path: &Path) -> String {
 fn run_offline(a: &OfflineArgs) -> anyhow::Result<Outcome> {
     let samples = load_samples(&a.test)?;
     let preds = read_predictions(&a.pred)?;
-    let scored = score(&samples, &preds, a.matcher)?;
-    let cfg = bootstrap_config(a.bootstrap, a.seed, a.episodes);
+    let scored = score(&samples, &preds, a.scoring.matcher)?;
+    let cfg = a.scoring.bootstrap();
     let name = a.name.clone().unwrap_or_else(|| system_name(&a.pred));
     let report = OfflineReport::new(&name, &scored, &cfg);
     if let Some(dir) = &a.out {
@@ -402,9 +405,9 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
         a.pred.len()
     );
     let samples = load_samples(&a.test)?;
-    let sa = score(&samples, &read_predictions(&a.pred[0])?, a.matcher)?;
-    let sb = score(&samples, &read_predictions(&a.pred[1])?, a.matcher)?;
-    let cfg = bootstrap_config(a.bootstrap, a.seed, a.episodes);
+    let sa = score(&samples, &read_predictions(&a.pred[0])?, a.scoring.matcher)?;
+    let sb = score(&samples, &read_predictions(&a.pred[1])?, a.scoring.matcher)?;
+    let cfg = a.scoring.bootstrap();
     let (na, nb) = (system_name(&a.pred[0]), system_name(&a.pred[1]));
     let report = CompareReport::new((&na, &sa), (&nb, &sb), &cfg)?;
     if let Some(dir) = &a.out {
