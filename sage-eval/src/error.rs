@@ -26,10 +26,84 @@ pub enum EvalError {
         /// What was wrong, naming the field.
         message: String,
     },
-    /// Inputs that do not fit together (a prediction for an unknown sample, a missing
-    /// screen, an empty test set).
-    #[error("{0}")]
-    Invalid(String),
+    /// A test sample cannot be used as it is.
+    #[error("sample `{id}`: field `{field}`: {message}")]
+    Sample {
+        /// The sample's id.
+        id: String,
+        /// The field, dotted (`input.screen.xml`).
+        field: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A prediction names a sample that the test set does not have.
+    #[error(
+        "prediction for `{id}` has no sample in the test set (are the predictions for another test set?)"
+    )]
+    UnknownSample {
+        /// The prediction's sample id.
+        id: String,
+    },
+    /// Two systems to compare were not scored on the same test samples.
+    #[error("the two systems were not scored on the same test samples")]
+    DifferentTestSets,
+    /// The oracle was asked for a step whose target it was not given.
+    #[error("oracle: no target known for the step of goal `{goal}`")]
+    NoTarget {
+        /// The goal of the step.
+        goal: String,
+    },
+    /// No online task could be made: no prior of the v1 graph ends on a screen that
+    /// names exactly one functional screen of the v2 app.
+    #[error(
+        "no online task: no prior of the v1 graph ends on a screen whose name is one functional screen of the v2 app"
+    )]
+    NoOnlineTask,
+    /// Online runs that cannot be pooled (none, or of different agents).
+    #[error("cannot pool online runs: {message}")]
+    Pool {
+        /// Why.
+        message: String,
+    },
+    /// The simulated device of an online episode failed for good.
+    #[error("simulated device: {message}")]
+    Device {
+        /// The device's error.
+        message: String,
+    },
+    /// A prior or episode of a task does not fit the graph or the other records.
+    #[error("task {task}: {message}")]
+    Task {
+        /// The task (source prior id or episode id).
+        task: String,
+        /// What does not fit.
+        message: String,
+    },
+    /// A path in a record would leave its folder, is absolute, or is a link.
+    #[error("unsafe path {path:?}: {reason}")]
+    UnsafePath {
+        /// The path as given.
+        path: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// An image could not be read, resized or written.
+    #[error("{}: image: {message}", path.display())]
+    Image {
+        /// The image file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// Dataset settings that contradict each other or are out of range.
+    #[error("invalid dataset settings: {message}")]
+    Settings {
+        /// What is wrong.
+        message: String,
+    },
+    /// A JSONL file was refused before reading (see `sage_prior::JsonlLimits`).
+    #[error(transparent)]
+    Prior(#[from] sage_prior::PriorError),
     /// A screen dump could not be parsed.
     #[error(transparent)]
     Graph(#[from] sage_graph::GraphError),

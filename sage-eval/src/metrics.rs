@@ -121,10 +121,7 @@ pub fn score(
     }
     let known: std::collections::HashSet<&str> = samples.iter().map(|s| s.id.as_str()).collect();
     if let Some(p) = preds.iter().find(|p| !known.contains(p.id.as_str())) {
-        return Err(EvalError::Invalid(format!(
-            "prediction for `{}` has no sample in the test set (are the predictions for another test set?)",
-            p.id
-        )));
+        return Err(EvalError::UnknownSample { id: p.id.clone() });
     }
     let mut unparsed = UnparsedSummary::default();
     let mut steps = Vec::with_capacity(samples.len());
@@ -371,7 +368,7 @@ pub fn read_jsonl_with_limits<T: serde::de::DeserializeOwned>(
     };
     let reader = sage_prior::jsonl::open_jsonl(path, limits).map_err(|e| match e {
         sage_prior::PriorError::Io { source, .. } => EvalError::io(path, source),
-        other => EvalError::Invalid(other.to_string()),
+        other => EvalError::Prior(other),
     })?;
     let mut out = Vec::new();
     for (i, line) in sage_prior::JsonlLines::new(reader, limits).enumerate() {

@@ -221,10 +221,7 @@ pub fn evaluate_online<D: Describer + ?Sized>(
     } = *setup;
     let tasks = online_tasks(app_v2, graph_v1, priors, describer, cfg.tasks, cfg.seed);
     if tasks.is_empty() {
-        return Err(EvalError::Invalid(
-            "no online task: no prior of the v1 graph ends on a screen whose name is one functional screen of the v2 app"
-                .into(),
-        ));
+        return Err(EvalError::NoOnlineTask);
     }
     let retriever = Retriever::new(priors);
     let total = tasks.len() * (DriftOperator::ALL.len() + 2);
@@ -320,16 +317,20 @@ impl OnlineReport {
     /// `config` is the pooled report's own (its `tasks` is the pooled task count).
     ///
     /// # Errors
-    /// [`EvalError::Invalid`] when `runs` is empty or the runs are of different agents.
+    /// [`EvalError::Pool`] when `runs` is empty or the runs are of different agents.
     pub fn pool(runs: &[(String, OnlineReport)], bootstrap: BootstrapConfig) -> Result<Self> {
         let Some((_, first)) = runs.first() else {
-            return Err(EvalError::Invalid("no online run to pool".into()));
+            return Err(EvalError::Pool {
+                message: "no run given".into(),
+            });
         };
         if let Some((name, r)) = runs.iter().find(|(_, r)| r.agent != first.agent) {
-            return Err(EvalError::Invalid(format!(
-                "run `{name}` is of agent `{}`, not `{}`: pool one agent at a time",
-                r.agent, first.agent
-            )));
+            return Err(EvalError::Pool {
+                message: format!(
+                    "run `{name}` is of agent `{}`, not `{}`: pool one agent at a time",
+                    r.agent, first.agent
+                ),
+            });
         }
         let mut tasks = Vec::new();
         let mut episodes = Vec::new();
@@ -353,7 +354,9 @@ impl OnlineReport {
 }
 
 fn device_err(e: &sage_explore::DeviceError) -> EvalError {
-    EvalError::Invalid(format!("simulated device: {e}"))
+    EvalError::Device {
+        message: e.to_string(),
+    }
 }
 
 /// One episode of `agent` on a fresh v2 device.

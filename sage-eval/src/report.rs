@@ -398,9 +398,7 @@ impl CompareReport {
         let ids_a: Vec<&str> = a.1.steps.iter().map(|s| s.id.as_str()).collect();
         let ids_b: Vec<&str> = b.1.steps.iter().map(|s| s.id.as_str()).collect();
         if ids_a != ids_b {
-            return Err(EvalError::Invalid(
-                "the two systems were not scored on the same test samples".into(),
-            ));
+            return Err(EvalError::DifferentTestSets);
         }
         let ra = OfflineReport::new(a.0, a.1, cfg);
         let rb = OfflineReport::new(b.0, b.1, cfg);

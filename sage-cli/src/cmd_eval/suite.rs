@@ -160,7 +160,7 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
                 |_, _| {},
             ) {
                 Ok(r) => r,
-                Err(sage_eval::EvalError::Invalid(why)) if why.starts_with("no online task") => {
+                Err(why @ sage_eval::EvalError::NoOnlineTask) => {
                     eprintln!("sim:{name}: {why}; skipped");
                     break;
                 }

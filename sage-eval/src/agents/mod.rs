@@ -118,10 +118,11 @@ pub fn run_agent(
         let rel = &s.input.screen.xml;
         if !cache.contains_key(rel) {
             if Path::new(rel).is_absolute() || rel.split(['/', '\\']).any(|c| c == "..") {
-                return Err(EvalError::Invalid(format!(
-                    "sample `{}`: field `input.screen.xml`: `{rel}` must be relative to the dataset folder",
-                    s.id
-                )));
+                return Err(EvalError::Sample {
+                    id: s.id.clone(),
+                    field: "input.screen.xml".into(),
+                    message: format!("`{rel}` must be relative to the dataset folder"),
+                });
             }
             let path = dataset_dir.join(rel);
             let text = std::fs::read_to_string(&path).map_err(|e| EvalError::io(&path, e))?;
@@ -614,12 +615,12 @@ impl Agent for OracleAgent {
         "oracle"
     }
     fn respond(&mut self, input: &ModelInput, _screen: &Screen) -> Result<String> {
-        let queue = self.answers.get_mut(&input_key(input)).ok_or_else(|| {
-            EvalError::Invalid(format!(
-                "oracle: no target known for the step of goal `{}`",
-                input.goal
-            ))
-        })?;
+        let queue = self
+            .answers
+            .get_mut(&input_key(input))
+            .ok_or_else(|| EvalError::NoTarget {
+                goal: input.goal.clone(),
+            })?;
         // The last answer for an input stays, so asking again repeats it.
         if queue.len() > 1 {
             Ok(queue.pop_front().unwrap_or_default())

@@ -24,20 +24,31 @@ pub(crate) fn record(path: &Path, record: usize, message: impl Into<String>) -> 
 
 /// A prior or episode of `task` does not fit the graph or the other records.
 pub(crate) fn task(task: &str, message: impl std::fmt::Display) -> EvalError {
-    EvalError::Invalid(format!("task {task}: {message}"))
+    EvalError::Task {
+        task: task.to_string(),
+        message: message.to_string(),
+    }
 }
 
 /// A path would leave its folder, is absolute, or is a link.
 pub(crate) fn unsafe_path(path: &str, reason: impl std::fmt::Display) -> EvalError {
-    EvalError::Invalid(format!("unsafe path {path:?}: {reason}"))
+    EvalError::UnsafePath {
+        path: path.to_string(),
+        reason: reason.to_string(),
+    }
 }
 
 /// An image could not be read, resized or written.
 pub(crate) fn image(path: &Path, message: impl std::fmt::Display) -> EvalError {
-    EvalError::Invalid(format!("{}: image: {message}", path.display()))
+    EvalError::Image {
+        path: path.to_path_buf(),
+        message: message.to_string(),
+    }
 }
 
 /// The settings are inconsistent.
 pub(crate) fn config(message: impl std::fmt::Display) -> EvalError {
-    EvalError::Invalid(format!("invalid dataset settings: {message}"))
+    EvalError::Settings {
+        message: message.to_string(),
+    }
 }
