@@ -1,0 +1,9 @@
+//! Integration tests of the `sage` binary: the ADB device against a loopback adb server
+//! (`adb`), the demo (`demo`), hostile input (`hostile_input`) and the model-backed seams
+//! against a loopback OpenAI-compatible server (`vlm`). One test binary for the crate; the
+//! fixtures they share are under `tests/data`.
+
+mod adb;
+mod demo;
+mod hostile_input;
+mod vlm;
