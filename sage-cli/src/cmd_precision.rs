@@ -53,6 +53,19 @@ fn parse_judge(s: &str) -> Result<String, String> {
     }
 }
 
+/// The figures of one judge over all apps (a row of the summary table and of `--json`).
+#[derive(serde::Serialize)]
+struct JudgeSummary {
+    judge: String,
+    apps: usize,
+    mean_precision: f64,
+    min_precision: f64,
+    mean_recall: f64,
+    min_recall: f64,
+    mean_unique_screens: f64,
+    mean_truth_screens_visited: f64,
+}
+
 /// The run settings of one judge: `xml` runs without screenshots.
 fn settings(judge: &str, seed: u64, steps: u64) -> SimRunSettings {
     let mut s = SimRunSettings::new(Policy::Sage, seed, steps);
@@ -92,7 +105,7 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
         })
         .collect::<anyhow::Result<_>>()?;
     bar.finish_and_clear();
-    let summary: Vec<_> = p
+    let summary: Vec<JudgeSummary> = p
         .judge
         .iter()
         .map(|j| {
@@ -104,16 +117,16 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
             let n = mine.len().max(1) as f64;
             let mean = |f: fn(&SimRunReport) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / n;
             let min = |f: fn(&SimRunReport) -> f64| mine.iter().map(|r| f(r)).fold(1.0, f64::min);
-            json!({
-                "judge": j,
-                "apps": mine.len(),
-                "mean_precision": mean(|r| r.dedup.precision),
-                "min_precision": min(|r| r.dedup.precision),
-                "mean_recall": mean(|r| r.dedup.recall),
-                "min_recall": min(|r| r.dedup.recall),
-                "mean_unique_screens": mean(|r| r.unique_screens as f64),
-                "mean_truth_screens_visited": mean(|r| r.truth_screens_visited as f64),
-            })
+            JudgeSummary {
+                judge: j.clone(),
+                apps: mine.len(),
+                mean_precision: mean(|r| r.dedup.precision),
+                min_precision: min(|r| r.dedup.precision),
+                mean_recall: mean(|r| r.dedup.recall),
+                min_recall: min(|r| r.dedup.recall),
+                mean_unique_screens: mean(|r| r.unique_screens as f64),
+                mean_truth_screens_visited: mean(|r| r.truth_screens_visited as f64),
+            }
         })
         .collect();
     if p.json {
@@ -157,17 +170,16 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
     );
     println!("|---|---|---|---|---|---|");
     for s in &summary {
-        let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
         println!(
             "| {} | {} | {:.3} / {:.3} | {:.3} / {:.3} | {:.1} | {:.1} |",
-            s["judge"].as_str().unwrap_or(""),
-            s["apps"],
-            f("mean_precision"),
-            f("min_precision"),
-            f("mean_recall"),
-            f("min_recall"),
-            f("mean_unique_screens"),
-            f("mean_truth_screens_visited"),
+            s.judge,
+            s.apps,
+            s.mean_precision,
+            s.min_precision,
+            s.mean_recall,
+            s.min_recall,
+            s.mean_unique_screens,
+            s.mean_truth_screens_visited,
         );
     }
     println!();

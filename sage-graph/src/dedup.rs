@@ -56,7 +56,7 @@ impl Screenshot {
     }
 
     /// A stable cache key: XXH3 of the bytes, or of the path for files.
-    fn key(&self) -> u64 {
+    pub(crate) fn key(&self) -> u64 {
         match self {
             Screenshot::Bytes(b) => xxhash_rust::xxh3::xxh3_64(b),
             Screenshot::File(p) => {
@@ -71,6 +71,14 @@ impl Screenshot {
             Screenshot::Bytes(b) => format!("<{} bytes of image data>", b.len()),
             Screenshot::File(p) => p.display().to_string(),
         }
+    }
+
+    /// The decoded image; an error names the file (or the size of the bytes).
+    pub(crate) fn decode(&self) -> Result<image::DynamicImage> {
+        let bytes = self.bytes()?;
+        image::load_from_memory(&bytes).map_err(|e| GraphError::Judge {
+            message: format!("{}: cannot decode screenshot: {e}", self.describe()),
+        })
     }
 }
 
@@ -160,16 +168,17 @@ impl PerceptualHashJudge {
         Ok(ha.dist(&hb))
     }
 
+    /// The hash of a decoded image (not cached).
+    pub(crate) fn hash_image(&self, img: &image::DynamicImage) -> image_hasher::ImageHash {
+        self.hasher.hash_image(img)
+    }
+
     fn hash(&self, shot: &Screenshot) -> Result<image_hasher::ImageHash> {
         let key = shot.key();
         if let Some(h) = self.cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Ok(h);
         }
-        let bytes = shot.bytes()?;
-        let img = image::load_from_memory(&bytes).map_err(|e| GraphError::Judge {
-            message: format!("{}: cannot decode screenshot: {e}", shot.describe()),
-        })?;
-        let h = self.hasher.hash_image(&img);
+        let h = self.hash_image(&shot.decode()?);
         if let Ok(mut c) = self.cache.lock() {
             c.insert(key, h.clone());
         }

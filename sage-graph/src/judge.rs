@@ -14,7 +14,7 @@ use std::fmt;
 use std::sync::Mutex;
 
 use crate::dedup::{PerceptualHashJudge, Screenshot, VisualJudge};
-use crate::error::{GraphError, Result};
+use crate::error::Result;
 
 /// Columns of the layout grid (a 1080-pixel-wide screen gives 60-pixel cells).
 const COLS: usize = 18;
@@ -131,12 +131,21 @@ impl LayoutSignature {
 /// wholly different stay apart (Wikipedia's Settings and Developer settings: layout
 /// distance 12, hash distance 88).
 ///
-/// When either screenshot is missing it agrees (structure decides). Signatures and hashes
-/// are cached by content (or file path).
+/// When either screenshot is missing it agrees (structure decides). Each screenshot is
+/// decoded once for both its signature and its hash, which are cached by content (or
+/// file path).
 pub struct LayoutJudge {
     max_distance: u32,
+    /// The backstop's hasher and threshold.
     hash: PerceptualHashJudge,
-    cache: Mutex<HashMap<u64, LayoutSignature>>,
+    cache: Mutex<HashMap<u64, Look>>,
+}
+
+/// What the judge keeps of one screenshot.
+#[derive(Clone)]
+struct Look {
+    layout: LayoutSignature,
+    hash: image_hasher::ImageHash,
 }
 
 impl fmt::Debug for LayoutJudge {
@@ -201,45 +210,35 @@ impl LayoutJudge {
 
     /// The signature of one screenshot (decoded once, then cached).
     pub fn signature(&self, shot: &Screenshot) -> Result<LayoutSignature> {
-        let key = cache_key(shot);
-        if let Some(s) = self.cache.lock().ok().and_then(|c| c.get(&key).copied()) {
-            return Ok(s);
+        Ok(self.look(shot)?.layout)
+    }
+
+    /// The signature and hash of one screenshot, from one decoding, cached.
+    fn look(&self, shot: &Screenshot) -> Result<Look> {
+        let key = shot.key();
+        if let Some(l) = self.cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+            return Ok(l);
         }
-        let bytes = shot.bytes()?;
-        let img = image::load_from_memory(&bytes).map_err(|e| GraphError::Judge {
-            message: format!("{}: cannot decode screenshot: {e}", describe(shot)),
-        })?;
-        let s = LayoutSignature::of_image(&img);
+        let img = shot.decode()?;
+        let look = Look {
+            layout: LayoutSignature::of_image(&img),
+            hash: self.hash.hash_image(&img),
+        };
         if let Ok(mut c) = self.cache.lock() {
-            c.insert(key, s);
+            c.insert(key, look.clone());
         }
-        Ok(s)
-    }
-}
-
-/// A stable cache key: XXH3 of the bytes, or of the path for files (as the hash judge's).
-fn cache_key(shot: &Screenshot) -> u64 {
-    match shot {
-        Screenshot::Bytes(b) => xxhash_rust::xxh3::xxh3_64(b),
-        Screenshot::File(p) => {
-            xxhash_rust::xxh3::xxh3_64_with_seed(p.to_string_lossy().as_bytes(), 1)
-        }
-    }
-}
-
-/// Where a screenshot came from, for messages.
-fn describe(shot: &Screenshot) -> String {
-    match shot {
-        Screenshot::Bytes(b) => format!("<{} bytes of image data>", b.len()),
-        Screenshot::File(p) => p.display().to_string(),
+        Ok(look)
     }
 }
 
 impl VisualJudge for LayoutJudge {
     fn same(&self, existing: Option<&Screenshot>, observed: Option<&Screenshot>) -> Result<bool> {
         match (existing, observed) {
-            (Some(a), Some(b)) => Ok(self.distance(a, b)? <= self.max_distance
-                && self.hash.distance(a, b)? <= self.hash.max_distance()),
+            (Some(a), Some(b)) => {
+                let (a, b) = (self.look(a)?, self.look(b)?);
+                Ok(a.layout.distance(&b.layout) <= self.max_distance
+                    && a.hash.dist(&b.hash) <= self.hash.max_distance())
+            }
             _ => Ok(true),
         }
     }

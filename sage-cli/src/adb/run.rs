@@ -8,7 +8,7 @@ use anyhow::{Context as _, bail};
 use sage_explore::{
     Device, Explorer, HeuristicAnnotator, RunConfig, SimRunSettings, files, save_run,
 };
-use sage_graph::{AlwaysSame, DedupConfig, LayoutJudge, ScreenDeduper, VisualJudge};
+use sage_graph::ScreenDeduper;
 use serde_json::{Value, json};
 
 use super::{AdbDevice, AdbOptions, AdbServer};
@@ -79,25 +79,6 @@ pub fn device_dir(out: &Path, serial: &str, several: bool) -> PathBuf {
     out.join(safe)
 }
 
-/// The dedup rule of a run with these settings: the same as a simulated run's, so that
-/// a run through adb and a run on the simulator compare exactly.
-fn dedup_for(settings: &SimRunSettings) -> ScreenDeduper {
-    let config = DedupConfig {
-        tau_xml: settings.tau_xml,
-        ..DedupConfig::default()
-    };
-    let judge: Box<dyn VisualJudge> = if settings.screenshots {
-        settings
-            .judge
-            .as_deref()
-            .and_then(sage_graph::judge_by_name)
-            .unwrap_or_else(|| Box::new(LayoutJudge::default()))
-    } else {
-        Box::new(AlwaysSame)
-    };
-    ScreenDeduper::new(config, judge)
-}
-
 /// Explores `app` on one device until the budget is spent; writes `out`.
 pub fn explore_one(
     server: &AdbServer,
@@ -120,6 +101,8 @@ pub fn explore_one(
         rc.screenshot_dir = Some(out.join(files::SCREENS));
     }
     let size = dev.screen_size();
+    // The same dedup rule as a simulated run's, so that the two compare exactly.
+    let (config, judge) = settings.dedup()?;
     let mut ex = Explorer::new(
         settings.policy,
         settings.seed,
@@ -127,7 +110,7 @@ pub fn explore_one(
         rc,
         settings.budgets,
         Box::new(HeuristicAnnotator),
-        dedup_for(settings),
+        ScreenDeduper::new(config, judge),
         size,
     )?;
     let mut notes: Vec<String> = Vec::new();

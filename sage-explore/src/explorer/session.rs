@@ -389,6 +389,30 @@ impl Session {
         self.activity.as_deref()
     }
 
+    /// Records that `action` on `from` was performed and landed on `to` (a transition
+    /// executed and its landing observed); nothing when it stayed on `from`.
+    fn record_executed(
+        &mut self,
+        from: ScreenId,
+        to: ScreenId,
+        action: Action,
+        region: Option<Region>,
+    ) {
+        if from != to {
+            self.graph.add_transition(
+                from,
+                to,
+                Transition {
+                    action,
+                    region,
+                    seen: 1,
+                    executed: true,
+                    verified: true,
+                },
+            );
+        }
+    }
+
     /// The device actions the last [`Session::recover`] took.
     pub fn last_recovery(&self) -> RecoveryMoves {
         self.last_recovery
@@ -711,19 +735,7 @@ impl Session {
             }
         };
         if let (Some(f), Some(t)) = (from, landing.here.screen()) {
-            if f != t {
-                self.graph.add_transition(
-                    f,
-                    t,
-                    Transition {
-                        action: action.clone(),
-                        region,
-                        seen: 1,
-                        executed: true,
-                        verified: true,
-                    },
-                );
-            }
+            self.record_executed(f, t, action.clone(), region);
         }
         if matches!(landing.here, Here::Outside { .. }) {
             self.state.stats.left_app += 1;
@@ -856,17 +868,7 @@ impl Session {
                     });
                     if let Some((from, action, region)) = left_by.take() {
                         if self.last_recovery.app_untouched() && from != id {
-                            self.graph.add_transition(
-                                from,
-                                id,
-                                Transition {
-                                    action,
-                                    region,
-                                    seen: 1,
-                                    executed: true,
-                                    verified: true,
-                                },
-                            );
+                            self.record_executed(from, id, action, region);
                             self.push_curve();
                         }
                     }

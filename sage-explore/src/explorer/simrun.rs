@@ -133,21 +133,31 @@ struct SimExtra {
     marks: Vec<Mark>,
 }
 
-fn dedup_for(settings: &SimRunSettings) -> (DedupConfig, Box<dyn VisualJudge>) {
-    let config = DedupConfig {
-        tau_xml: settings.tau_xml,
-        ..DedupConfig::default()
-    };
-    let judge: Box<dyn VisualJudge> = if settings.screenshots {
-        settings
-            .judge
-            .as_deref()
-            .and_then(sage_graph::judge_by_name)
-            .unwrap_or_else(|| Box::new(LayoutJudge::default()))
-    } else {
-        Box::new(AlwaysSame)
-    };
-    (config, judge)
+impl SimRunSettings {
+    /// The dedup rule of a run with these settings: `tau_xml`, and with screenshots the
+    /// judge named by `judge` ([`LayoutJudge`] when `None`), without them structure alone
+    /// ([`AlwaysSame`]). Simulated and adb runs both take it from here, so that they
+    /// compare exactly.
+    ///
+    /// # Errors
+    /// [`ExploreError::Setting`] when `judge` names no judge of `sage_graph::JUDGE_NAMES`.
+    pub fn dedup(&self) -> ExploreResult<(DedupConfig, Box<dyn VisualJudge>)> {
+        let config = DedupConfig {
+            tau_xml: self.tau_xml,
+            ..DedupConfig::default()
+        };
+        let judge: Box<dyn VisualJudge> = match (self.screenshots, self.judge.as_deref()) {
+            (false, _) => Box::new(AlwaysSame),
+            (true, None) => Box::new(LayoutJudge::default()),
+            (true, Some(name)) => sage_graph::judge_by_name(name).ok_or_else(|| {
+                ExploreError::Setting(format!(
+                    "field `judge`: unknown visual judge {name:?} (known: {})",
+                    sage_graph::JUDGE_NAMES.join(", ")
+                ))
+            })?,
+        };
+        Ok((config, judge))
+    }
 }
 
 /// The settings recorded in the checkpoint of a simulated run.
@@ -177,7 +187,7 @@ pub fn explore_sim(
     progress: &mut dyn FnMut(&Explorer),
 ) -> ExploreResult<(Explorer, SimRunReport)> {
     let mut extra = SimExtra::default();
-    let (config, judge) = dedup_for(settings);
+    let (config, judge) = settings.dedup()?;
     if let Some(cp) = resume {
         extra = serde_json::from_value(cp.extra.get("sim").cloned().unwrap_or_default())
             .map_err(|e| ExploreError::Setting(format!("checkpoint extra.sim: {e}")))?;
@@ -301,4 +311,29 @@ pub fn explore_sim(
         exhausted: ex.is_exhausted(),
     };
     Ok((ex, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_judge_comes_from_the_settings_and_an_unknown_name_is_refused() {
+        let mut s = SimRunSettings::new(Policy::Sage, 1, 10);
+        assert_eq!(s.dedup().unwrap().1.name(), "always-same", "no screenshots");
+        s.screenshots = true;
+        assert_eq!(s.dedup().unwrap().1.name(), "layout", "the default");
+        s.judge = Some("phash".into());
+        assert_eq!(s.dedup().unwrap().1.name(), "phash");
+        s.judge = Some("nope".into());
+        let err = s
+            .dedup()
+            .err()
+            .expect("an unknown judge is an error")
+            .to_string();
+        assert!(
+            err.contains("field `judge`") && err.contains("\"nope\""),
+            "{err}"
+        );
+    }
 }
