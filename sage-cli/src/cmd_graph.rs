@@ -48,6 +48,27 @@ enum GraphCommand {
     Corpus(CorpusArgs),
     /// Measure the dedup index: insert latency at a given size and peak memory.
     BenchIndex(BenchIndexArgs),
+    /// Compare two screenshots as the visual judges do: distances and verdicts.
+    Judge(JudgeArgs),
+}
+
+/// `sage graph judge`.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Compare two screenshots as the visual judges do.
+
+Prints the layout distance (neighbour pairs of the 18 x 32 grid whose sameness differs, of 1102), the perceptual-hash distance (of 256 bits) and the verdict of the `layout` judge (both within their thresholds) and of the `phash` judge, with the thresholds. Use it to see why two screens were merged or kept apart, or to calibrate thresholds on your own screenshots (docs/graph.md, \"The visual judge\").",
+    after_help = "Examples:\n  sage graph judge run/screens/s3.png run/screens/s7.png\n  \
+sage graph judge a.png b.jpg --json"
+)]
+struct JudgeArgs {
+    /// The first screenshot (PNG or JPEG).
+    a: PathBuf,
+    /// The second screenshot.
+    b: PathBuf,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 /// `sage graph corpus`.
@@ -225,6 +246,7 @@ pub fn run(args: GraphArgs) -> anyhow::Result<Outcome> {
         GraphCommand::Export(a) => run_export(&a),
         GraphCommand::Corpus(a) => run_corpus(&a),
         GraphCommand::BenchIndex(a) => run_bench_index(&a),
+        GraphCommand::Judge(a) => run_judge(&a),
     }
 }
 
@@ -344,6 +366,8 @@ fn run_dedup(a: &DedupArgs) -> anyhow::Result<Outcome> {
                                 screenshot: None,
                                 package: &package,
                                 activity: None,
+                                // Structure only, as the Python baseline.
+                                dialog: None,
                             };
                             // The XML-only judge never fails, so neither does observe.
                             let g = deduper.observe(&obs).ok().map(|o| o.id().0);
@@ -724,6 +748,49 @@ fn run_bench_index(a: &BenchIndexArgs) -> anyhow::Result<Outcome> {
             hwm.map_or("?".into(), |k| (k / 1024).to_string()),
             hwm0.map_or("?".into(), |k| (k / 1024).to_string())
         );
+    }
+    Ok(Outcome::Ok)
+}
+
+fn run_judge(a: &JudgeArgs) -> anyhow::Result<Outcome> {
+    let layout = sage_graph::LayoutJudge::default();
+    let phash = PerceptualHashJudge::default();
+    let (sa, sb) = (
+        sage_graph::Screenshot::File(a.a.clone()),
+        sage_graph::Screenshot::File(a.b.clone()),
+    );
+    let d_layout = layout
+        .distance(&sa, &sb)
+        .with_context(|| format!("cannot read {} or {}", a.a.display(), a.b.display()))?;
+    let d_hash = layout.hash_distance(&sa, &sb)?;
+    let same_layout = layout.same(Some(&sa), Some(&sb))?;
+    let same_phash = phash.same(Some(&sa), Some(&sb))?;
+    if a.json {
+        print_json(&json!({
+            "layout_distance": d_layout,
+            "layout_max_distance": layout.max_distance(),
+            "hash_distance": d_hash,
+            "layout_max_hash_distance": layout.max_hash_distance(),
+            "phash_max_distance": phash.max_distance(),
+            "layout_same": same_layout,
+            "phash_same": same_phash,
+        }))?;
+    } else {
+        let verdict = |s: bool| {
+            if s {
+                "same screen"
+            } else {
+                "different screens"
+            }
+        };
+        println!(
+            "layout distance {d_layout} (at most {}), hash distance {d_hash} (layout backstop at most {}, phash at most {})",
+            layout.max_distance(),
+            layout.max_hash_distance(),
+            phash.max_distance()
+        );
+        println!("layout judge: {}", verdict(same_layout));
+        println!("phash judge: {}", verdict(same_phash));
     }
     Ok(Outcome::Ok)
 }

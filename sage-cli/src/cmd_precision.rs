@@ -39,6 +39,13 @@ pub struct PrecisionArgs {
     /// Judges to measure (comma-separated): xml, phash, layout.
     #[arg(long, value_delimiter = ',', value_parser = parse_judge, default_value = "xml,phash,layout")]
     judge: Vec<String>,
+    /// tau_xml of the dedup (the structural threshold; docs/graph.md).
+    #[arg(long, default_value_t = sage_graph::DEFAULT_TAU_XML)]
+    tau: f64,
+    /// Also list each run's worst false merges: graph screens that hold observations
+    /// of several truth screens, with the truth screens and their observation counts.
+    #[arg(long)]
+    false_merges: bool,
     /// Print the rows as JSON.
     #[arg(long)]
     json: bool,
@@ -67,8 +74,9 @@ struct JudgeSummary {
 }
 
 /// The run settings of one judge: `xml` runs without screenshots.
-fn settings(judge: &str, seed: u64, steps: u64) -> SimRunSettings {
+fn settings(judge: &str, seed: u64, steps: u64, tau: f64) -> SimRunSettings {
     let mut s = SimRunSettings::new(Policy::Sage, seed, steps);
+    s.tau_xml = tau;
     if judge != "xml" {
         s.screenshots = true;
         s.judge = Some(judge.to_string());
@@ -80,6 +88,9 @@ fn settings(judge: &str, seed: u64, steps: u64) -> SimRunSettings {
 pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
     if p.apps == 0 || p.steps == 0 || p.judge.is_empty() {
         bail!("--apps and --steps must be at least 1, --judge must name a judge");
+    }
+    if !(0.0..=1.0).contains(&p.tau) {
+        bail!("--tau must be between 0 and 1, got {}", p.tau);
     }
     let jobs: Vec<(u64, &str)> = (1..=p.apps)
         .flat_map(|a| p.judge.iter().map(move |j| (a, j.as_str())))
@@ -93,7 +104,7 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
                 .with_context(|| format!("generating app {a}"))?;
             let (_, report) = explore_sim(
                 Arc::new(app),
-                &settings(j, p.seed, p.steps),
+                &settings(j, p.seed, p.steps, p.tau),
                 None,
                 None,
                 &json!(null),
@@ -141,12 +152,14 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
                     "truth_screens_visited": r.truth_screens_visited,
                     "dedup_precision": r.dedup.precision,
                     "dedup_recall": r.dedup.recall,
+                    "false_merges": if p.false_merges { json!(r.false_merges) } else { json!(null) },
                 })
             })
             .collect();
         print_json(&json!({
             "steps": p.steps,
             "seed": p.seed,
+            "tau": p.tau,
             "runs": runs,
             "summary": summary,
         }))?;
@@ -163,6 +176,27 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
             r.dedup.precision,
             r.dedup.recall
         );
+    }
+    if p.false_merges {
+        for (a, j, r) in &rows {
+            if r.false_merges.is_empty() {
+                continue;
+            }
+            println!();
+            println!(
+                "False merges, app {a}, judge {j} (screen: wrong pairs: truth screen x observations):"
+            );
+            for f in &r.false_merges {
+                let truths: Vec<String> =
+                    f.truth.iter().map(|(t, c)| format!("{t} x{c}")).collect();
+                println!(
+                    "  s{}: {}: {}",
+                    f.screen.0,
+                    f.wrong_pairs,
+                    truths.join(", ")
+                );
+            }
+        }
     }
     println!();
     println!(

@@ -23,11 +23,11 @@ pub use sim::{
 pub use explorer::{
     Budgets, CHECKPOINT_FORMAT_VERSION, Candidate, Checkpoint, CurvePoint, DedupQuality,
     EVENTS_FORMAT_VERSION, EdgeDoc, Event, EventRecord, ExploreError, ExploreResult, Explorer,
-    Frontier, GraphDoc, GreedyExplorer, GreedyMemory, GreedyState, Here, HeuristicAnnotator,
-    InputEvent, Landing, Mark, OFFLINE_WAITS, Policy, PolicyState, RandomExplorer, RecoveryMoves,
-    RegionAnnotator, RegionMap, RunConfig, RunStats, SageExplorer, SageState, SearchOrder, Session,
-    SessionState, SimRunReport, SimRunSettings, TruthLog, TruthTap, control_key, curve_csv,
-    dedup_quality, droidbot_events, droidbot_state_key, events_jsonl, explore_sim, files, load_run,
-    normalised_bounds, recorded_settings, sage_candidates, save_run, semantic_signature,
-    write_atomic,
+    FALSE_MERGES_KEPT, FalseMerge, Frontier, GraphDoc, GreedyExplorer, GreedyMemory, GreedyState,
+    Here, HeuristicAnnotator, InputEvent, Landing, Mark, OFFLINE_WAITS, Policy, PolicyState,
+    RandomExplorer, RecoveryMoves, RegionAnnotator, RegionMap, RunConfig, RunStats, SageExplorer,
+    SageState, SearchOrder, Session, SessionState, SimRunReport, SimRunSettings, TruthLog,
+    TruthTap, control_key, curve_csv, dedup_quality, droidbot_events, droidbot_state_key,
+    events_jsonl, explore_sim, false_merges, files, load_run, normalised_bounds, recorded_settings,
+    sage_candidates, save_run, semantic_signature, write_atomic,
 };

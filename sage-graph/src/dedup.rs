@@ -991,6 +991,12 @@ pub struct DedupConfig {
     pub tau_xml: f64,
     /// Whether different known foreground activities keep screens apart (default true).
     pub same_activity: bool,
+    /// Whether dialogs that say different things are different screens (default true):
+    /// two observations merge only when their [`Observed::dialog`] keys are equal (both
+    /// `None` for full screens). A confirmation, alert or promo panel is defined by its
+    /// text, which a structural rule cannot see (every alert dialog has the same
+    /// `message`, `button1`, `button2` tree) and a text-blind visual judge cannot either.
+    pub dialog_text: bool,
 }
 
 impl Default for DedupConfig {
@@ -998,6 +1004,7 @@ impl Default for DedupConfig {
         DedupConfig {
             tau_xml: DEFAULT_TAU_XML,
             same_activity: true,
+            dialog_text: true,
         }
     }
 }
@@ -1014,6 +1021,9 @@ pub struct Observed<'a> {
     pub package: &'a str,
     /// The foreground activity, when known.
     pub activity: Option<&'a str>,
+    /// The text identity of a dialog ([`Screen::dialog_text_key`]), `None` for a full
+    /// screen or when unknown.
+    pub dialog: Option<u64>,
 }
 
 /// What [`ScreenDeduper::observe`] decided.
@@ -1043,6 +1053,7 @@ impl DedupOutcome {
 struct Representative {
     activity: Option<String>,
     screenshot: Option<Screenshot>,
+    dialog: Option<u64>,
 }
 
 /// The dedup rule of the method, applied one observation at a time: package rule,
@@ -1115,13 +1126,14 @@ impl ScreenDeduper {
                 // node): keep its id, but it must not absorb other tree-less screens.
                 d.reserve_id(id);
             } else {
-                d.add(
-                    id,
-                    &node.paths,
-                    &node.package,
-                    node.activity.as_deref(),
-                    shot,
-                );
+                let obs = Observed {
+                    paths: &node.paths,
+                    screenshot: None,
+                    package: &node.package,
+                    activity: node.activity.as_deref(),
+                    dialog: node.screen.dialog_text_key(),
+                };
+                d.add(id, &obs, shot);
             }
         }
         d
@@ -1150,19 +1162,14 @@ impl ScreenDeduper {
                 Representative {
                     activity: None,
                     screenshot: None,
+                    dialog: None,
                 },
             );
         }
     }
 
-    fn add(
-        &mut self,
-        id: ScreenId,
-        paths: &ControlPathSet,
-        package: &str,
-        activity: Option<&str>,
-        screenshot: Option<Screenshot>,
-    ) {
+    fn add(&mut self, id: ScreenId, obs: &Observed<'_>, screenshot: Option<Screenshot>) {
+        let (paths, package, activity) = (obs.paths, obs.package, obs.activity);
         let tau = self.config.tau_xml;
         self.by_package
             .entry(package.to_string())
@@ -1175,12 +1182,14 @@ impl ScreenDeduper {
                 Representative {
                     activity: None,
                     screenshot: None,
+                    dialog: None,
                 },
             );
         }
         self.reps[i] = Representative {
             activity: activity.map(str::to_string),
             screenshot,
+            dialog: obs.dialog,
         };
     }
 
@@ -1199,6 +1208,9 @@ impl ScreenDeduper {
                     }
                 }
             }
+            if self.config.dialog_text && rep.dialog != obs.dialog {
+                continue;
+            }
             self.judge_calls += 1;
             if self.judge.same(rep.screenshot.as_ref(), obs.screenshot)? {
                 return Ok(Some(c));
@@ -1213,13 +1225,7 @@ impl ScreenDeduper {
             return Ok(DedupOutcome::Existing(c.id));
         }
         let id = ScreenId(self.reps.len() as u32);
-        self.add(
-            id,
-            obs.paths,
-            obs.package,
-            obs.activity,
-            obs.screenshot.cloned(),
-        );
+        self.add(id, obs, obs.screenshot.cloned());
         Ok(DedupOutcome::New(id))
     }
 
@@ -1253,6 +1259,7 @@ impl ScreenDeduper {
             screenshot,
             package: &package,
             activity,
+            dialog: screen.dialog_text_key(),
         };
         if let Some(c) = self.find(&obs)? {
             if let Some(n) = graph.screen_mut(c.id) {
@@ -1269,7 +1276,7 @@ impl ScreenDeduper {
             screen,
         };
         let id = graph.add_screen(node);
-        self.add(id, &paths, &package, activity, screenshot.cloned());
+        self.add(id, &obs, screenshot.cloned());
         Ok(DedupOutcome::New(id))
     }
 }
@@ -1290,6 +1297,7 @@ pub fn group_xml_only(tau: f64, sets: &[(&str, &ControlPathSet)]) -> Vec<ScreenI
                 screenshot: None,
                 package,
                 activity: None,
+                dialog: None,
             };
             // AlwaysSame never fails, so neither does observe.
             d.observe(&obs).map_or(ScreenId(u32::MAX), DedupOutcome::id)
@@ -1356,6 +1364,7 @@ mod tests {
             screenshot: None,
             package,
             activity,
+            dialog: None,
         };
         assert_eq!(
             d.observe(&o("a", None)).unwrap(),
@@ -1402,6 +1411,7 @@ mod tests {
             screenshot: None,
             package: "p",
             activity: None,
+            dialog: None,
         };
         assert!(d.observe(&o(&a)).unwrap().is_new());
         assert!(d.observe(&o(&b)).unwrap().is_new());
@@ -1483,5 +1493,111 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod dialog_tests {
+    use std::fmt::Write as _;
+
+    use super::*;
+
+    /// A confirmation dialog (one window inset from the display edges) saying `message`,
+    /// with a scrollable list of `rows` under it.
+    fn dialog(message: &str, rows: &[&str]) -> Screen {
+        let mut items = String::new();
+        for r in rows {
+            let _ = write!(
+                items,
+                r#"<node class="android.widget.TextView" resource-id="p:id/row" text="{r}" package="p" bounds="[40,700][1040,760]"/>"#
+            );
+        }
+        let xml = format!(
+            r#"<?xml version="1.0"?><hierarchy rotation="0"><node class="android.widget.FrameLayout" package="p" bounds="[27,600][1053,1300]"><node class="android.widget.TextView" resource-id="android:id/message" text="{message}" package="p" bounds="[40,620][1040,680]"/><node class="android.widget.ListView" resource-id="p:id/list" scrollable="true" package="p" bounds="[40,700][1040,1100]">{items}</node><node class="android.widget.Button" resource-id="android:id/button1" text="OK" package="p" bounds="[800,1200][1000,1280]"/></node></hierarchy>"#
+        );
+        Screen::parse(&xml, "dialog").unwrap()
+    }
+
+    fn observe(d: &mut ScreenDeduper, s: &Screen) -> DedupOutcome {
+        let paths = s.control_paths();
+        d.observe(&Observed {
+            paths: &paths,
+            screenshot: None,
+            package: s.package(),
+            activity: None,
+            dialog: s.dialog_text_key(),
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_dialog_is_keyed_by_its_text_without_digits_or_scrolled_content() {
+        let a = dialog("Clear the cache?", &["one", "two"]);
+        assert!(a.is_dialog());
+        let key = a.dialog_text_key().expect("a dialog has a key");
+        assert_eq!(
+            dialog("Clear the cache?", &["three"]).dialog_text_key(),
+            Some(key),
+            "scrolled content is not the dialog's identity"
+        );
+        assert_ne!(
+            dialog("Sign out?", &["one", "two"]).dialog_text_key(),
+            Some(key)
+        );
+        assert_eq!(
+            dialog("Deleting 12 of 340 files", &[]).dialog_text_key(),
+            dialog("Deleting 7 of 340 files", &[]).dialog_text_key(),
+            "digit runs do not count"
+        );
+        assert_ne!(
+            dialog("Deleting 12 files", &[]).dialog_text_key(),
+            dialog("Deleting 12 of 340 files", &[]).dialog_text_key()
+        );
+        let full = Screen::parse(
+            r#"<hierarchy><node class="android.widget.FrameLayout" package="p" bounds="[0,63][1080,1920]"><node class="android.widget.TextView" text="Clear the cache?" package="p" bounds="[40,620][1040,680]"/></node></hierarchy>"#,
+            "full",
+        )
+        .unwrap();
+        assert!(!full.is_dialog());
+        assert_eq!(
+            full.dialog_text_key(),
+            None,
+            "a full screen's text is content"
+        );
+        assert!(!Screen::default().is_dialog());
+    }
+
+    #[test]
+    fn dialogs_saying_different_things_stay_apart_unless_the_rule_is_off() {
+        let (a, b) = (dialog("Clear the cache?", &[]), dialog("Sign out?", &[]));
+        assert_eq!(a.control_paths(), b.control_paths(), "one structure");
+        let mut d = ScreenDeduper::xml_only(DEFAULT_TAU_XML);
+        assert_eq!(observe(&mut d, &a), DedupOutcome::New(ScreenId(0)));
+        assert_eq!(observe(&mut d, &b), DedupOutcome::New(ScreenId(1)));
+        assert_eq!(
+            observe(&mut d, &dialog("Clear the cache?", &["x"])),
+            DedupOutcome::Existing(ScreenId(0))
+        );
+        let mut off = ScreenDeduper::new(
+            DedupConfig {
+                dialog_text: false,
+                ..DedupConfig::default()
+            },
+            Box::new(AlwaysSame),
+        );
+        assert_eq!(observe(&mut off, &a), DedupOutcome::New(ScreenId(0)));
+        assert_eq!(observe(&mut off, &b), DedupOutcome::Existing(ScreenId(0)));
+    }
+
+    #[test]
+    fn a_resumed_deduper_keeps_the_dialog_keys_of_its_graph() {
+        let mut g = UiGraph::new("p");
+        let mut d = ScreenDeduper::xml_only(DEFAULT_TAU_XML);
+        let a = dialog("Clear the cache?", &[]);
+        d.observe_into(&mut g, a, None, None, None).unwrap();
+        let mut resumed =
+            ScreenDeduper::from_graph(&g, DedupConfig::default(), Box::new(AlwaysSame), None);
+        assert!(observe(&mut resumed, &dialog("Sign out?", &[])).is_new());
+        assert!(!observe(&mut resumed, &dialog("Clear the cache?", &[])).is_new());
     }
 }

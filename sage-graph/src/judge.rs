@@ -208,6 +208,12 @@ impl LayoutJudge {
         Ok(self.signature(a)?.distance(&self.signature(b)?))
     }
 
+    /// The perceptual-hash distance (of 256 bits) between two screenshots, which the
+    /// backstop compares with [`LayoutJudge::max_hash_distance`].
+    pub fn hash_distance(&self, a: &Screenshot, b: &Screenshot) -> Result<u32> {
+        Ok(self.look(a)?.hash.dist(&self.look(b)?.hash))
+    }
+
     /// The signature of one screenshot (decoded once, then cached).
     pub fn signature(&self, shot: &Screenshot) -> Result<LayoutSignature> {
         Ok(self.look(shot)?.layout)

@@ -506,6 +506,63 @@ impl Screen {
         best.map_or("", |(p, _)| p)
     }
 
+    /// Whether this screen is a dialog: it has a window and every window root is inset
+    /// from the left and top edges of the display (an alert, confirmation, permission or
+    /// promo panel floating over the app), which a full-screen window never is.
+    pub fn is_dialog(&self) -> bool {
+        !self.roots.is_empty()
+            && self.roots.iter().all(|r| {
+                self.nodes
+                    .get(*r as usize)
+                    .is_some_and(|n| n.bounds.left > 0 && n.bounds.top > 0)
+            })
+    }
+
+    /// The text identity of a dialog, `None` for any other screen: XXH3-64 of the text
+    /// and content-desc of its nodes in document order, leaving out scrollable nodes and
+    /// everything inside them, with every run of digits replaced by `#` (so counters,
+    /// times and percentages do not count).
+    ///
+    /// A dialog is defined by what it says: "Clear the cache?" and "Sign out?" are two
+    /// screens of one structure, while a full screen's text is content that changes
+    /// between visits (see [`DedupConfig::dialog_text`](crate::DedupConfig)).
+    pub fn dialog_text_key(&self) -> Option<u64> {
+        if !self.is_dialog() {
+            return None;
+        }
+        let mut inside_scroll = vec![false; self.nodes.len()];
+        let mut text = String::new();
+        for (i, n) in self.nodes.iter().enumerate() {
+            let parent = n
+                .parent
+                .and_then(|p| inside_scroll.get(p as usize).copied())
+                .unwrap_or(false);
+            inside_scroll[i] = parent || n.flags.scrollable;
+            if inside_scroll[i] {
+                continue;
+            }
+            for t in [&n.text, &n.content_desc] {
+                if t.is_empty() {
+                    continue;
+                }
+                let mut digits = false;
+                for c in t.chars() {
+                    if c.is_ascii_digit() {
+                        if !digits {
+                            text.push('#');
+                        }
+                        digits = true;
+                    } else {
+                        digits = false;
+                        text.push(c);
+                    }
+                }
+                text.push('\u{1f}');
+            }
+        }
+        Some(xxhash_rust::xxh3::xxh3_64(text.as_bytes()))
+    }
+
     /// Canonical control path string of every node, in node order.
     pub fn canonical_paths(&self) -> Vec<String> {
         let mut out: Vec<String> = Vec::with_capacity(self.nodes.len());

@@ -131,6 +131,63 @@ pub fn dedup_quality(events: &[EventRecord], truth: &TruthLog) -> DedupQuality {
     }
 }
 
+/// One screen of a run's graph that holds observations of more than one truth screen:
+/// a false merge of the dedup.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FalseMerge {
+    /// The graph screen.
+    pub screen: ScreenId,
+    /// Pairs of its observations that are of different truth screens.
+    pub wrong_pairs: u64,
+    /// Its truth screens with their observation counts, most observed first.
+    pub truth: Vec<(String, u64)>,
+}
+
+/// The graph screens of `events` that merged observations of different truth screens,
+/// most wrong pairs first (ties by screen id), at most `limit` of them.
+///
+/// # Complexity
+/// O(n + s log s) for n observations and s screens.
+pub fn false_merges(events: &[EventRecord], truth: &TruthLog, limit: usize) -> Vec<FalseMerge> {
+    let mut per: HashMap<ScreenId, HashMap<&str, u64>> = HashMap::new();
+    for r in events {
+        let Event::Observe {
+            obs,
+            screen: Some(id),
+            ..
+        } = &r.event
+        else {
+            continue;
+        };
+        if let Some(t) = truth.ids.get(*obs as usize) {
+            *per.entry(*id).or_default().entry(t.as_str()).or_insert(0) += 1;
+        }
+    }
+    let mut out: Vec<FalseMerge> = per
+        .into_iter()
+        .filter(|(_, m)| m.len() > 1)
+        .map(|(screen, m)| {
+            let total: u64 = m.values().sum();
+            let same: u64 = m.values().map(|c| pairs(*c)).sum();
+            let mut truth: Vec<(String, u64)> =
+                m.into_iter().map(|(t, c)| (t.to_string(), c)).collect();
+            truth.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+            FalseMerge {
+                screen,
+                wrong_pairs: pairs(total) - same,
+                truth,
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| {
+        b.wrong_pairs
+            .cmp(&a.wrong_pairs)
+            .then_with(|| a.screen.cmp(&b.screen))
+    });
+    out.truncate(limit);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -169,5 +226,21 @@ mod tests {
         let q = dedup_quality(&ev, &t);
         assert_eq!(q.precision, 1.0);
         assert!((q.recall - 1.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn false_merges_name_the_screen_and_its_truths() {
+        let mut t = TruthLog::default();
+        for id in ["a", "a", "b", "c", "c"] {
+            t.push(id, true);
+        }
+        let ev = vec![obs(0, 0), obs(1, 0), obs(2, 0), obs(3, 1), obs(4, 1)];
+        let f = false_merges(&ev, &t, 10);
+        assert_eq!(f.len(), 1, "screen 1 holds only c");
+        assert_eq!(f[0].screen, ScreenId(0));
+        // Pairs: (a,a) right; (a,b) twice wrong.
+        assert_eq!(f[0].wrong_pairs, 2);
+        assert_eq!(f[0].truth, vec![("a".to_string(), 2), ("b".to_string(), 1)]);
+        assert!(false_merges(&ev, &t, 0).is_empty());
     }
 }

@@ -28,7 +28,7 @@ pub use candidate::{
 };
 pub use checkpoint::{CHECKPOINT_FORMAT_VERSION, Checkpoint, EdgeDoc, GraphDoc, write_atomic};
 pub use error::{ExploreError, ExploreResult};
-pub use metrics::{DedupQuality, TruthLog, TruthTap, dedup_quality};
+pub use metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 pub use output::{curve_csv, events_jsonl, files, load_run, save_run};
 pub use region::{HeuristicAnnotator, RegionAnnotator, RegionMap};
 pub use sage::{Budgets, Frontier, SageExplorer, SageState};
@@ -36,7 +36,9 @@ pub use session::{
     CurvePoint, EVENTS_FORMAT_VERSION, Event, EventRecord, Here, Landing, OFFLINE_WAITS,
     RecoveryMoves, RunConfig, RunStats, Session, SessionState,
 };
-pub use simrun::{Mark, SimRunReport, SimRunSettings, explore_sim, recorded_settings};
+pub use simrun::{
+    FALSE_MERGES_KEPT, Mark, SimRunReport, SimRunSettings, explore_sim, recorded_settings,
+};
 
 use sage_graph::ScreenDeduper;
 use serde::{Deserialize, Serialize};

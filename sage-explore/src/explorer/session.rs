@@ -616,6 +616,7 @@ impl Session {
             screenshot: bytes.as_ref(),
             package: &package,
             activity,
+            dialog: screen.dialog_text_key(),
         };
         if let Some(c) = self.dedup.find(&obs).map_err(graph_err)? {
             if let Some(n) = self.graph.screen_mut(c.id) {

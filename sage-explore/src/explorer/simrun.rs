@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
 use super::error::{ExploreError, ExploreResult};
-use super::metrics::{DedupQuality, TruthLog, TruthTap, dedup_quality};
+use super::metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 use super::output::{files, save_run};
 use super::region::HeuristicAnnotator;
 use super::sage::Budgets;
@@ -89,6 +89,9 @@ pub struct Mark {
     pub unique_screens: u64,
 }
 
+/// How many false merges a [`SimRunReport`] keeps.
+pub const FALSE_MERGES_KEPT: usize = 10;
+
 /// What a simulated run measured.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimRunReport {
@@ -116,6 +119,10 @@ pub struct SimRunReport {
     pub faults_recovered: u64,
     /// Dedup quality against the truth over all observations.
     pub dedup: DedupQuality,
+    /// The worst false merges of the dedup (at most [`FALSE_MERGES_KEPT`]), most wrong
+    /// pairs first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub false_merges: Vec<FalseMerge>,
     /// Whether every graph edge was executed and verified.
     pub all_edges_executed: bool,
     /// Coverage at the requested marks.
@@ -303,6 +310,7 @@ pub fn explore_sim(
         faults_injected: extra.faults_before + dev.fault_counters().total(),
         faults_recovered: stats.faults_recovered,
         dedup: dedup_quality(&s.state.events, &extra.truth),
+        false_merges: false_merges(&s.state.events, &extra.truth, FALSE_MERGES_KEPT),
         all_edges_executed: s
             .graph
             .transitions()

@@ -18,6 +18,7 @@ struct Seen {
     activity: String,
     package: String,
     paths: ControlPathSet,
+    dialog: Option<u64>,
     shot: Screenshot,
 }
 
@@ -47,6 +48,7 @@ impl Device for Recorder {
                 activity: o.activity.clone().unwrap_or_default(),
                 package: screen.package().to_string(),
                 paths: screen.control_paths(),
+                dialog: screen.dialog_text_key(),
                 shot: Screenshot::Bytes(png.into()),
             });
         }
@@ -60,23 +62,21 @@ impl Device for Recorder {
     }
 }
 
-/// The layout judge keeps every recapture of one truth screen together (feeds whose
-/// items changed, detail pages of different items) and tells apart structurally alike
-/// screens of another layout that the perceptual hash merges.
-#[test]
-fn layout_judge_merges_recaptures_and_splits_other_layouts() {
-    let app = Arc::new(generate(1, sage_explore::DEFAULT_SCREENS).unwrap());
+/// Every in-app observation (with its truth) of a SAGE run of `steps` steps on the
+/// generated app `seed`.
+fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
+    let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS).unwrap());
     let package = app.package.clone();
     let mut dev = Recorder {
-        inner: SimDevice::shared(app, 1).with_screenshots(true),
+        inner: SimDevice::shared(app, seed).with_screenshots(true),
         seen: Vec::new(),
     };
     let size = dev.screen_size();
     let mut explorer = Explorer::new(
         Policy::Sage,
-        1,
+        seed,
         &package,
-        RunConfig::with_budget(400),
+        RunConfig::with_budget(steps),
         Budgets::default(),
         Box::new(HeuristicAnnotator),
         ScreenDeduper::new(DedupConfig::default(), Box::new(AlwaysSame)),
@@ -84,12 +84,21 @@ fn layout_judge_merges_recaptures_and_splits_other_layouts() {
     )
     .unwrap();
     while explorer.step(&mut dev).unwrap() {}
+    dev.seen
+}
+
+/// The layout judge keeps every recapture of one truth screen together (feeds whose
+/// items changed, detail pages of different items) and tells apart structurally alike
+/// screens of another layout that the perceptual hash merges.
+#[test]
+fn layout_judge_merges_recaptures_and_splits_other_layouts() {
+    let seen = recorded(1, 400);
     let (layout, hash) = (LayoutJudge::default(), PerceptualHashJudge::default());
     let tau = DedupConfig::default().tau_xml;
     let (mut one, mut two, mut split, mut only_layout_splits) = (0, 0, 0, 0);
     let mut dynamic_pairs = 0;
-    for (i, a) in dev.seen.iter().enumerate() {
-        for b in &dev.seen[..i] {
+    for (i, a) in seen.iter().enumerate() {
+        for b in &seen[..i] {
             if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
             {
                 continue;
@@ -120,5 +129,46 @@ fn layout_judge_merges_recaptures_and_splits_other_layouts() {
     assert!(
         only_layout_splits > 0,
         "no pair that the perceptual hash merges is told apart ({split} of {two})"
+    );
+}
+
+/// The dialog rule (`DedupConfig::dialog_text`): every recapture of one truth dialog has
+/// one text key, whatever its counters say, and confirmation dialogs of different
+/// settings, which structure and the layout judge both take for one screen, have
+/// different keys.
+#[test]
+fn dialog_text_keeps_recaptures_together_and_splits_what_layout_merges() {
+    let seen = recorded(10, 400);
+    let layout = LayoutJudge::default();
+    let tau = DedupConfig::default().tau_xml;
+    let (mut dialog_recaptures, mut split_by_text) = (0, 0);
+    for (i, a) in seen.iter().enumerate() {
+        for b in &seen[..i] {
+            if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
+            {
+                continue;
+            }
+            if a.truth == b.truth {
+                assert_eq!(
+                    a.dialog, b.dialog,
+                    "{} recaptured: text keys differ",
+                    a.truth
+                );
+                dialog_recaptures += usize::from(a.dialog.is_some());
+            } else if a.dialog.is_some()
+                && a.dialog != b.dialog
+                && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()
+            {
+                split_by_text += 1;
+            }
+        }
+    }
+    assert!(
+        dialog_recaptures >= 5,
+        "{dialog_recaptures} dialog recaptures"
+    );
+    assert!(
+        split_by_text > 10,
+        "{split_by_text} pairs of different dialogs that only the text tells apart"
     );
 }

@@ -310,6 +310,7 @@ fn merges(a: &Screen, b: &Screen, tau: f64) -> bool {
                 screenshot: None,
                 package: s.package(),
                 activity: None,
+                dialog: s.dialog_text_key(),
             })
             .unwrap();
         if std::ptr::eq(s, b) {
@@ -804,5 +805,70 @@ fn html_export_is_self_contained() {
     assert!(
         !html.contains("src='http") && !html.contains("src=\"http"),
         "no external resources"
+    );
+}
+
+/// The real dumps whose every window is inset from the display's left and top edges are
+/// the dialogs among them (sign-out and help dialogs, an error alert, a USB prompt, a
+/// permission prompt, a progress dialog) plus the automotive display's side panel; every
+/// other dump is a full screen, whose text is content and has no dialog key.
+#[test]
+fn real_dialogs_are_keyed_by_their_text() {
+    let Some(fx) = fixtures() else { return };
+    let dumps = fx.join("dumps");
+    let mut dialogs: Vec<(String, u64)> = Vec::new();
+    let mut full = 0;
+    for f in xml_files(&dumps) {
+        let Ok(s) = Screen::parse_file(&f) else {
+            continue;
+        };
+        let name = f
+            .strip_prefix(&dumps)
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        if let Some(k) = s.dialog_text_key() {
+            dialogs.push((name, k));
+        } else {
+            assert!(!s.is_dialog(), "{name}");
+            full += 1;
+        }
+    }
+    let names: Vec<&str> = dialogs.iter().map(|(n, _)| n.as_str()).collect();
+    for expected in [
+        "appium_pagesource_facebook/75e97f2095/cerrar_sesion.xml",
+        "appium_pagesource_facebook/75e97f2095/login.xml",
+        "autotick/7dcfcfa79f/window_dump.xml",
+        "autotick/e93d460064/window_dump.xml",
+        "chaos_monkey/296d4e0d3e/window_dump.xml",
+        "chaos_monkey/c0e20ab4e4/window_dump.xml",
+        "safeum/75dd1a7741/window_dump.xml",
+    ] {
+        assert!(
+            names.contains(&expected),
+            "{expected} is a dialog: {names:?}"
+        );
+    }
+    assert!(full > 40, "{full} full screens");
+    // The side panel scrolled is one screen: its scrolled list is not its identity.
+    let key = |n: &str| {
+        dialogs
+            .iter()
+            .find(|(d, _)| d.ends_with(n))
+            .map(|(_, k)| *k)
+    };
+    assert_eq!(
+        key("source_Driving_top.xml"),
+        key("source_Driving_scrolled.xml")
+    );
+    assert!(key("source_Driving_top.xml").is_some());
+    // The two Facebook dialogs and the two stock alerts of two apps say different things.
+    assert_ne!(
+        key("75e97f2095/cerrar_sesion.xml"),
+        key("75e97f2095/login.xml")
+    );
+    assert_ne!(
+        key("7dcfcfa79f/window_dump.xml"),
+        key("296d4e0d3e/window_dump.xml")
     );
 }
