@@ -27,8 +27,8 @@ use sage_explore::{
     SimDevice, SimTruth, generate,
 };
 use sage_graph::{
-    Action, AlwaysSame, ControlPathSet, DedupConfig, LAYOUT_BITS, LayoutJudge, LayoutSignature,
-    PerceptualHashJudge, Screen, ScreenDeduper, Screenshot,
+    Action, AlwaysSame, ControlPathSet, DedupConfig, LAYOUT_BITS, LayoutBands, LayoutJudge,
+    LayoutSignature, PerceptualHashJudge, Screen, ScreenDeduper, Screenshot,
 };
 
 /// One observation: its truth id, activity, package, control paths, hash and layout.
@@ -39,6 +39,7 @@ struct Seen {
     paths: ControlPathSet,
     hash: image_hasher::ImageHash,
     layout: LayoutSignature,
+    bands: LayoutBands,
 }
 
 /// A device that is the simulator, plus a record of every observation with a screenshot.
@@ -71,6 +72,7 @@ impl Device for Recorder<'_> {
                     paths: screen.control_paths(),
                     hash: self.hasher.hash_image(&img),
                     layout: LayoutSignature::of_image(&img),
+                    bands: LayoutBands::of_image(&img),
                 });
             }
         }
@@ -102,6 +104,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut hash = Hist::new(256);
     let mut layout = Hist::new(LAYOUT_BITS as usize);
     let mut backstopped = [0u64; 2];
+    // Pairs beyond the layout threshold whose full-width bands are the same reordered,
+    // and of those the ones the hash backstop lets through (the judge merges them).
+    let mut reordered = [0u64; 2];
+    let mut reordered_merged = [0u64; 2];
     for seed in seeds {
         let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS)?);
         let package = app.package.clone();
@@ -142,6 +148,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 {
                     backstopped[usize::from(!one)] += 1;
                 }
+                if l > LayoutJudge::DEFAULT_MAX_DISTANCE && a.bands.reordered(&b.bands) {
+                    reordered[usize::from(!one)] += 1;
+                    if h <= LayoutJudge::DEFAULT_MAX_HASH_DISTANCE {
+                        reordered_merged[usize::from(!one)] += 1;
+                    }
+                }
             }
         }
         println!("app {seed}: {} observations", seen.len());
@@ -168,6 +180,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         LayoutJudge::DEFAULT_MAX_HASH_DISTANCE,
         backstopped[0],
         backstopped[1]
+    );
+    println!(
+        "layout beyond {} but the same bands reordered: {} pairs of one screen, {} of two; \
+         within the hash backstop too (merged): {} of one, {} of two",
+        LayoutJudge::DEFAULT_MAX_DISTANCE,
+        reordered[0],
+        reordered[1],
+        reordered_merged[0],
+        reordered_merged[1]
     );
     fixture_pairs();
     Ok(())
@@ -256,9 +277,16 @@ fn fixture_pairs() {
         ),
     ] {
         let (a, b) = (Screenshot::File(fx.join(a)), Screenshot::File(fx.join(b)));
-        match (hash.distance(&a, &b), layout.distance(&a, &b)) {
-            (Ok(h), Ok(l)) => println!("{what} | {h} | {l}"),
-            (Err(e), _) | (_, Err(e)) => println!("{what} | {e}"),
+        match (
+            hash.distance(&a, &b),
+            layout.distance(&a, &b),
+            layout.reordered(&a, &b),
+        ) {
+            (Ok(h), Ok(l), Ok(moved)) => {
+                let note = if moved { " (bands reordered)" } else { "" };
+                println!("{what} | {h} | {l}{note}");
+            }
+            (Err(e), _, _) | (_, Err(e), _) | (_, _, Err(e)) => println!("{what} | {e}"),
         }
     }
 }

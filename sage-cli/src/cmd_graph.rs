@@ -763,6 +763,7 @@ fn run_judge(a: &JudgeArgs) -> anyhow::Result<Outcome> {
         .distance(&sa, &sb)
         .with_context(|| format!("cannot read {} or {}", a.a.display(), a.b.display()))?;
     let d_hash = layout.hash_distance(&sa, &sb)?;
+    let reordered = layout.reordered(&sa, &sb)?;
     let same_layout = layout.same(Some(&sa), Some(&sb))?;
     let same_phash = phash.same(Some(&sa), Some(&sb))?;
     if a.json {
@@ -770,6 +771,7 @@ fn run_judge(a: &JudgeArgs) -> anyhow::Result<Outcome> {
             "layout_distance": d_layout,
             "layout_max_distance": layout.max_distance(),
             "hash_distance": d_hash,
+            "bands_reordered": reordered,
             "layout_max_hash_distance": layout.max_hash_distance(),
             "phash_max_distance": phash.max_distance(),
             "layout_same": same_layout,
@@ -789,6 +791,9 @@ fn run_judge(a: &JudgeArgs) -> anyhow::Result<Outcome> {
             layout.max_hash_distance(),
             phash.max_distance()
         );
+        if reordered {
+            println!("the full-width bands are the same in another order");
+        }
         println!("layout judge: {}", verdict(same_layout));
         println!("phash judge: {}", verdict(same_phash));
     }

@@ -53,33 +53,11 @@ impl LayoutSignature {
     /// # Complexity
     /// O(width x height / 4) pixel reads.
     pub fn of_image(img: &image::DynamicImage) -> Self {
-        let rgb = img.to_rgb8();
-        let (w, h) = (rgb.width() as usize, rgb.height() as usize);
-        let mut dominant = [0u32; COLS * ROWS];
-        let mut counts: HashMap<u32, u32> = HashMap::new();
-        for r in 0..ROWS {
-            for c in 0..COLS {
-                counts.clear();
-                let (x0, x1) = (c * w / COLS, (c + 1) * w / COLS);
-                let (y0, y1) = (r * h / ROWS, (r + 1) * h / ROWS);
-                for y in (y0..y1).step_by(2) {
-                    for x in (x0..x1).step_by(2) {
-                        // Both bounds are below the image size, which fits u32.
-                        #[allow(clippy::cast_possible_truncation)]
-                        let p = rgb.get_pixel(x as u32, y as u32).0;
-                        let q = (u32::from(p[0]) >> 3) << 10
-                            | (u32::from(p[1]) >> 3) << 5
-                            | u32::from(p[2]) >> 3;
-                        *counts.entry(q).or_default() += 1;
-                    }
-                }
-                // Ties go to the larger colour value, so the choice is deterministic.
-                dominant[r * COLS + c] = counts
-                    .iter()
-                    .max_by_key(|(k, v)| (**v, **k))
-                    .map_or(u32::MAX, |(k, _)| *k);
-            }
-        }
+        Self::of_grid(&dominant_grid(img))
+    }
+
+    /// The signature of a grid of dominant colours.
+    fn of_grid(dominant: &[u32; COLS * ROWS]) -> Self {
         let mut words = [0u64; WORDS];
         let mut bit = 0usize;
         let mut push = |alike: bool| {
@@ -113,9 +91,153 @@ impl LayoutSignature {
     }
 }
 
+/// The dominant colour of every cell of the 18 x 32 grid, row by row (see
+/// [`LayoutSignature::of_image`]).
+fn dominant_grid(img: &image::DynamicImage) -> [u32; COLS * ROWS] {
+    let rgb = img.to_rgb8();
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    let mut dominant = [0u32; COLS * ROWS];
+    let mut counts: HashMap<u32, u32> = HashMap::new();
+    for r in 0..ROWS {
+        for c in 0..COLS {
+            counts.clear();
+            let (x0, x1) = (c * w / COLS, (c + 1) * w / COLS);
+            let (y0, y1) = (r * h / ROWS, (r + 1) * h / ROWS);
+            for y in (y0..y1).step_by(2) {
+                for x in (x0..x1).step_by(2) {
+                    // Both bounds are below the image size, which fits u32.
+                    #[allow(clippy::cast_possible_truncation)]
+                    let p = rgb.get_pixel(x as u32, y as u32).0;
+                    let q = (u32::from(p[0]) >> 3) << 10
+                        | (u32::from(p[1]) >> 3) << 5
+                        | u32::from(p[2]) >> 3;
+                    *counts.entry(q).or_default() += 1;
+                }
+            }
+            // Ties go to the larger colour value, so the choice is deterministic.
+            dominant[r * COLS + c] = counts
+                .iter()
+                .max_by_key(|(k, v)| (**v, **k))
+                .map_or(u32::MAX, |(k, _)| *k);
+        }
+    }
+    dominant
+}
+
+/// A full-width edge between two grid rows: at least this many of the 18 vertically
+/// neighbouring cell pairs differ.
+const BAND_EDGE: u32 = 12;
+
+/// The horizontal bands of a screenshot: runs of grid rows between full-width edges (a
+/// toolbar, a tab strip, a list, a card across the screen), each with its height in grid
+/// rows and the set of row patterns it holds (which neighbouring cells of a row share
+/// their colour: where panels begin and end across the row).
+///
+/// Two screenshots whose bands are the same up to their order, each at most one grid
+/// row taller or shorter (the 60-pixel grid cuts a moved band at another phase), show
+/// one screen whose full-width parts moved: a feed that put its ad card first this time.
+/// A page with one row more has a taller band and does not compare equal.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LayoutBands(Vec<(u8, Vec<u32>)>);
+
+impl LayoutBands {
+    /// The bands of a decoded image.
+    pub fn of_image(img: &image::DynamicImage) -> Self {
+        Self::of_grid(&dominant_grid(img))
+    }
+
+    fn of_grid(dominant: &[u32; COLS * ROWS]) -> Self {
+        let row_pattern = |r: usize| -> u32 {
+            (0..COLS - 1).fold(0u32, |acc, c| {
+                acc << 1 | u32::from(dominant[r * COLS + c] == dominant[r * COLS + c + 1])
+            })
+        };
+        let cell = |r: usize, c: usize| dominant[r * COLS + c];
+        let differ = |a: usize, b: usize| (0..COLS).filter(|&c| cell(a, c) != cell(b, c)).count();
+        // A row that an edge cuts through (each cell has the colour of the row above or
+        // of the row below, which differ across the screen) belongs to neither band.
+        let transition = |r: usize| {
+            r > 0
+                && r + 1 < ROWS
+                && differ(r - 1, r + 1) as u32 >= BAND_EDGE
+                && differ(r - 1, r) > 0
+                && differ(r, r + 1) > 0
+                && (0..COLS).all(|c| cell(r, c) == cell(r - 1, c) || cell(r, c) == cell(r + 1, c))
+        };
+        let mut bands = Vec::new();
+        let mut rows: Vec<usize> = Vec::new();
+        let mut close = |rows: &mut Vec<usize>| {
+            if rows.is_empty() {
+                return;
+            }
+            let mut patterns: Vec<u32> = rows.iter().map(|&r| row_pattern(r)).collect();
+            patterns.sort_unstable();
+            patterns.dedup();
+            // At most 32 rows, so the height fits a byte.
+            #[allow(clippy::cast_possible_truncation)]
+            bands.push((rows.len() as u8, patterns));
+            rows.clear();
+        };
+        for r in 0..ROWS {
+            if transition(r) {
+                close(&mut rows);
+                continue;
+            }
+            rows.push(r);
+            if r + 1 == ROWS || differ(r, r + 1) as u32 >= BAND_EDGE {
+                close(&mut rows);
+            }
+        }
+        LayoutBands(bands)
+    }
+
+    /// Number of bands.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether there are no bands (never for a decoded image).
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Whether `other` holds the same bands in another order: as many bands, each of
+    /// one paired with a band of the other whose row patterns contain its own or are
+    /// contained in them (a moved band is cut at another phase of the grid, which can
+    /// add or drop a row pattern at its edges) and whose height is at most one row
+    /// apart, the pairing not the identity.
+    pub fn reordered(&self, other: &LayoutBands) -> bool {
+        if self.0.len() != other.0.len() || self.0.len() < 2 {
+            return false;
+        }
+        let mut used = vec![false; other.0.len()];
+        let mut moved = false;
+        for (i, (h, p)) in self.0.iter().enumerate() {
+            // The same place first, then the first free match.
+            let fits = |j: usize| {
+                let q = &other.0[j].1;
+                !used[j]
+                    && other.0[j].0.abs_diff(*h) <= 1
+                    && (p.iter().all(|x| q.contains(x)) || q.iter().all(|x| p.contains(x)))
+            };
+            let Some(j) = (if fits(i) {
+                Some(i)
+            } else {
+                (0..other.0.len()).find(|&j| fits(j))
+            }) else {
+                return false;
+            };
+            used[j] = true;
+            moved |= j != i;
+        }
+        moved
+    }
+}
+
 /// A visual judge on the layout of the two screenshots: they are the same screen when
 /// their [`LayoutSignature`]s disagree on at most [`LayoutJudge::max_distance`] neighbour
-/// pairs (default [`LayoutJudge::DEFAULT_MAX_DISTANCE`] of [`LAYOUT_BITS`]).
+/// pairs (default [`LayoutJudge::DEFAULT_MAX_DISTANCE`] of [`LAYOUT_BITS`]) or their
+/// [`LayoutBands`] are the same in another order (a feed that moved its ad card).
 ///
 /// What it relies on: a functional screen keeps the geometry of its surfaces (bars,
 /// cards, rows, buttons, dialog panels) between visits, and text, which is what changes
@@ -145,6 +267,7 @@ pub struct LayoutJudge {
 #[derive(Clone)]
 struct Look {
     layout: LayoutSignature,
+    bands: LayoutBands,
     hash: image_hasher::ImageHash,
 }
 
@@ -214,6 +337,12 @@ impl LayoutJudge {
         Ok(self.look(a)?.hash.dist(&self.look(b)?.hash))
     }
 
+    /// Whether the full-width bands of `b` are those of `a` in another order (see
+    /// [`LayoutBands::reordered`]).
+    pub fn reordered(&self, a: &Screenshot, b: &Screenshot) -> Result<bool> {
+        Ok(self.look(a)?.bands.reordered(&self.look(b)?.bands))
+    }
+
     /// The signature of one screenshot (decoded once, then cached).
     pub fn signature(&self, shot: &Screenshot) -> Result<LayoutSignature> {
         Ok(self.look(shot)?.layout)
@@ -226,8 +355,10 @@ impl LayoutJudge {
             return Ok(l);
         }
         let img = shot.decode()?;
+        let grid = dominant_grid(&img);
         let look = Look {
-            layout: LayoutSignature::of_image(&img),
+            layout: LayoutSignature::of_grid(&grid),
+            bands: LayoutBands::of_grid(&grid),
             hash: self.hash.hash_image(&img),
         };
         if let Ok(mut c) = self.cache.lock() {
@@ -242,8 +373,9 @@ impl VisualJudge for LayoutJudge {
         match (existing, observed) {
             (Some(a), Some(b)) => {
                 let (a, b) = (self.look(a)?, self.look(b)?);
-                Ok(a.layout.distance(&b.layout) <= self.max_distance
-                    && a.hash.dist(&b.hash) <= self.hash.max_distance())
+                let layout = a.layout.distance(&b.layout) <= self.max_distance
+                    || a.bands.reordered(&b.bands);
+                Ok(layout && a.hash.dist(&b.hash) <= self.hash.max_distance())
             }
             _ => Ok(true),
         }
@@ -315,6 +447,65 @@ mod tests {
             }
         });
         assert!(a.distance(&LayoutSignature::of_image(&tall)) > LayoutJudge::DEFAULT_MAX_DISTANCE);
+    }
+
+    /// A feed: a toolbar and `rows` list rows `row_h` pixels apart, the one at index
+    /// `card` an ad card of another colour, on a 360 x 640 image.
+    fn feed(card: u32, rows: u32, row_h: u32) -> image::DynamicImage {
+        img(move |x, y| {
+            if y < 40 {
+                return [40, 40, 120];
+            }
+            if y < 60 {
+                return [235, 235, 240];
+            }
+            let k = (y - 60) / row_h;
+            let in_row = k < rows && (y - 60) % row_h < row_h - 4;
+            if !in_row || !(4..356).contains(&x) {
+                [235, 235, 240]
+            } else if k == card {
+                if (250..330).contains(&x) && (y - 60) % row_h > row_h / 2 {
+                    [250, 60, 250]
+                } else {
+                    [255, 236, 179]
+                }
+            } else if (10..60).contains(&x) && (y - 60) % row_h < row_h - 14 {
+                [90, 40, 90]
+            } else {
+                [255, 255, 255]
+            }
+        })
+    }
+
+    #[test]
+    fn a_moved_card_is_the_same_bands_reordered_and_a_longer_list_is_not() {
+        let bands = |i: &image::DynamicImage| LayoutBands::of_image(i);
+        let (bottom, top) = (feed(5, 6, 73), feed(0, 6, 73));
+        let sig = |i: &image::DynamicImage| LayoutSignature::of_image(i);
+        assert!(
+            sig(&bottom).distance(&sig(&top)) > LayoutJudge::DEFAULT_MAX_DISTANCE,
+            "moving the card changes the grid"
+        );
+        assert!(bands(&bottom).reordered(&bands(&top)));
+        assert!(bands(&top).reordered(&bands(&bottom)));
+        // The same order is not a reordering (the grid distance decides that).
+        assert!(!bands(&bottom).reordered(&bands(&bottom)));
+        // One row more: the list band is taller, so no pairing exists.
+        assert!(!bands(&feed(6, 7, 73)).reordered(&bands(&top)));
+        assert!(!bands(&feed(0, 7, 73)).reordered(&bands(&bottom)));
+        // Through the judge, with the hash backstop off so that only the layout speaks.
+        let png = |i: &image::DynamicImage| {
+            let mut out = std::io::Cursor::new(Vec::new());
+            i.write_to(&mut out, image::ImageFormat::Png).unwrap();
+            Screenshot::Bytes(out.into_inner().into())
+        };
+        let judge = LayoutJudge::with_hash_backstop(LayoutJudge::DEFAULT_MAX_DISTANCE, 256);
+        assert!(judge.same(Some(&png(&bottom)), Some(&png(&top))).unwrap());
+        assert!(
+            !judge
+                .same(Some(&png(&feed(0, 7, 73))), Some(&png(&bottom)))
+                .unwrap()
+        );
     }
 
     #[test]

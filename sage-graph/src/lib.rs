@@ -53,6 +53,8 @@ pub use graph::{
     GRAPH_FORMAT_VERSION, GraphStats, MAX_GRAPH_JSON_BYTES, Region, ScreenId, ScreenNode, Step,
     Transition, UiGraph, write_atomic,
 };
-pub use judge::{JUDGE_NAMES, LAYOUT_BITS, LayoutJudge, LayoutSignature, judge_by_name};
+pub use judge::{
+    JUDGE_NAMES, LAYOUT_BITS, LayoutBands, LayoutJudge, LayoutSignature, judge_by_name,
+};
 pub use path::{ControlPathId, ControlPathSet, push_segment};
 pub use screen::{Bounds, Node, NodeFlags, ParseLimits, Screen, escape};

@@ -172,3 +172,42 @@ fn dialog_text_keeps_recaptures_together_and_splits_what_layout_merges() {
         "{split_by_text} pairs of different dialogs that only the text tells apart"
     );
 }
+
+/// On `sim:gen:13` the home feed reorders on every visit and one of its rows is an ad
+/// card of another shape: when the card moves, the layout grid changes beyond the
+/// threshold, and only the band comparison (`LayoutBands::reordered`) keeps the
+/// recaptures together. Every recapture must still be judged one screen, and no pair of
+/// two truth screens may be merged by a reordering.
+#[test]
+fn layout_judge_keeps_a_feed_whose_ad_card_moved() {
+    let seen = recorded(13, 300);
+    let layout = LayoutJudge::default();
+    let tau = DedupConfig::default().tau_xml;
+    let mut by_reordering = 0;
+    for (i, a) in seen.iter().enumerate() {
+        for b in &seen[..i] {
+            if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
+            {
+                continue;
+            }
+            let grid_far = layout.distance(&b.shot, &a.shot).unwrap() > layout.max_distance();
+            let reordered = layout.reordered(&b.shot, &a.shot).unwrap();
+            if a.truth == b.truth {
+                assert!(
+                    layout.same(Some(&b.shot), Some(&a.shot)).unwrap(),
+                    "{} recaptured: judged different",
+                    a.truth
+                );
+                by_reordering += usize::from(grid_far && reordered);
+            } else {
+                assert!(
+                    !(grid_far && reordered && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()),
+                    "{} and {} merged by a reordering",
+                    a.truth,
+                    b.truth
+                );
+            }
+        }
+    }
+    assert!(by_reordering > 0, "no recapture needed the band comparison");
+}
