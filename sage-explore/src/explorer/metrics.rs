@@ -86,6 +86,25 @@ fn pairs(n: u64) -> u64 {
     n * n.saturating_sub(1) / 2
 }
 
+/// The (graph screen, truth screen) of every `observe` event with a screen whose truth
+/// is known.
+fn screens_and_truths<'a>(
+    events: &'a [EventRecord],
+    truth: &'a TruthLog,
+) -> impl Iterator<Item = (ScreenId, &'a str)> + 'a {
+    events.iter().filter_map(|r| {
+        let Event::Observe {
+            obs,
+            screen: Some(id),
+            ..
+        } = &r.event
+        else {
+            return None;
+        };
+        truth.ids.get(*obs as usize).map(|t| (*id, t.as_str()))
+    })
+}
+
 /// Pairwise merge precision and recall of the screen assignments in `events`
 /// (`observe` events with a screen) against `truth`.
 ///
@@ -96,22 +115,11 @@ pub fn dedup_quality(events: &[EventRecord], truth: &TruthLog) -> DedupQuality {
     let mut by_screen: HashMap<ScreenId, u64> = HashMap::new();
     let mut by_truth: HashMap<&str, u64> = HashMap::new();
     let mut n = 0;
-    for r in events {
-        let Event::Observe {
-            obs,
-            screen: Some(id),
-            ..
-        } = &r.event
-        else {
-            continue;
-        };
-        let Some(t) = truth.ids.get(*obs as usize) else {
-            continue;
-        };
+    for (id, t) in screens_and_truths(events, truth) {
         n += 1;
-        *both.entry((*id, t.as_str())).or_insert(0) += 1;
-        *by_screen.entry(*id).or_insert(0) += 1;
-        *by_truth.entry(t.as_str()).or_insert(0) += 1;
+        *both.entry((id, t)).or_insert(0) += 1;
+        *by_screen.entry(id).or_insert(0) += 1;
+        *by_truth.entry(t).or_insert(0) += 1;
     }
     let tp: u64 = both.values().map(|c| pairs(*c)).sum();
     let merged: u64 = by_screen.values().map(|c| pairs(*c)).sum();
@@ -150,18 +158,8 @@ pub struct FalseMerge {
 /// O(n + s log s) for n observations and s screens.
 pub fn false_merges(events: &[EventRecord], truth: &TruthLog, limit: usize) -> Vec<FalseMerge> {
     let mut per: HashMap<ScreenId, HashMap<&str, u64>> = HashMap::new();
-    for r in events {
-        let Event::Observe {
-            obs,
-            screen: Some(id),
-            ..
-        } = &r.event
-        else {
-            continue;
-        };
-        if let Some(t) = truth.ids.get(*obs as usize) {
-            *per.entry(*id).or_default().entry(t.as_str()).or_insert(0) += 1;
-        }
+    for (id, t) in screens_and_truths(events, truth) {
+        *per.entry(id).or_default().entry(t).or_insert(0) += 1;
     }
     let mut out: Vec<FalseMerge> = per
         .into_iter()

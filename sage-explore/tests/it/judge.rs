@@ -62,6 +62,18 @@ impl Device for Recorder {
     }
 }
 
+/// The pairs of observations (later, earlier) that the structural check cannot tell
+/// apart: same package and activity, `S_xml >= tau_xml`.
+fn structural_pairs(seen: &[Seen]) -> impl Iterator<Item = (&Seen, &Seen)> {
+    let tau = DedupConfig::default().tau_xml;
+    seen.iter().enumerate().flat_map(move |(i, a)| {
+        seen[..i].iter().filter_map(move |b| {
+            (a.package == b.package && a.activity == b.activity && a.paths.jaccard(&b.paths) >= tau)
+                .then_some((a, b))
+        })
+    })
+}
+
 /// Every in-app observation (with its truth) of a SAGE run of `steps` steps on the
 /// generated app `seed`.
 fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
@@ -94,29 +106,22 @@ fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
 fn layout_judge_merges_recaptures_and_splits_other_layouts() {
     let seen = recorded(1, 400);
     let (layout, hash) = (LayoutJudge::default(), PerceptualHashJudge::default());
-    let tau = DedupConfig::default().tau_xml;
     let (mut one, mut two, mut split, mut only_layout_splits) = (0, 0, 0, 0);
     let mut dynamic_pairs = 0;
-    for (i, a) in seen.iter().enumerate() {
-        for b in &seen[..i] {
-            if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
-            {
-                continue;
+    for (a, b) in structural_pairs(&seen) {
+        let l = layout.same(Some(&b.shot), Some(&a.shot)).unwrap();
+        if a.truth == b.truth {
+            one += 1;
+            assert!(l, "{} recaptured: layouts judged different", a.truth);
+            if a.shot != b.shot {
+                dynamic_pairs += 1;
             }
-            let l = layout.same(Some(&b.shot), Some(&a.shot)).unwrap();
-            if a.truth == b.truth {
-                one += 1;
-                assert!(l, "{} recaptured: layouts judged different", a.truth);
-                if a.shot != b.shot {
-                    dynamic_pairs += 1;
-                }
-            } else {
-                two += 1;
-                if !l {
-                    split += 1;
-                    if hash.same(Some(&b.shot), Some(&a.shot)).unwrap() {
-                        only_layout_splits += 1;
-                    }
+        } else {
+            two += 1;
+            if !l {
+                split += 1;
+                if hash.same(Some(&b.shot), Some(&a.shot)).unwrap() {
+                    only_layout_splits += 1;
                 }
             }
         }
@@ -140,27 +145,20 @@ fn layout_judge_merges_recaptures_and_splits_other_layouts() {
 fn dialog_text_keeps_recaptures_together_and_splits_what_layout_merges() {
     let seen = recorded(10, 400);
     let layout = LayoutJudge::default();
-    let tau = DedupConfig::default().tau_xml;
     let (mut dialog_recaptures, mut split_by_text) = (0, 0);
-    for (i, a) in seen.iter().enumerate() {
-        for b in &seen[..i] {
-            if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
-            {
-                continue;
-            }
-            if a.truth == b.truth {
-                assert_eq!(
-                    a.dialog, b.dialog,
-                    "{} recaptured: text keys differ",
-                    a.truth
-                );
-                dialog_recaptures += usize::from(a.dialog.is_some());
-            } else if a.dialog.is_some()
-                && a.dialog != b.dialog
-                && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()
-            {
-                split_by_text += 1;
-            }
+    for (a, b) in structural_pairs(&seen) {
+        if a.truth == b.truth {
+            assert_eq!(
+                a.dialog, b.dialog,
+                "{} recaptured: text keys differ",
+                a.truth
+            );
+            dialog_recaptures += usize::from(a.dialog.is_some());
+        } else if a.dialog.is_some()
+            && a.dialog != b.dialog
+            && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()
+        {
+            split_by_text += 1;
         }
     }
     assert!(
@@ -182,31 +180,24 @@ fn dialog_text_keeps_recaptures_together_and_splits_what_layout_merges() {
 fn layout_judge_keeps_a_feed_whose_ad_card_moved() {
     let seen = recorded(13, 300);
     let layout = LayoutJudge::default();
-    let tau = DedupConfig::default().tau_xml;
     let mut by_reordering = 0;
-    for (i, a) in seen.iter().enumerate() {
-        for b in &seen[..i] {
-            if a.package != b.package || a.activity != b.activity || a.paths.jaccard(&b.paths) < tau
-            {
-                continue;
-            }
-            let grid_far = layout.distance(&b.shot, &a.shot).unwrap() > layout.max_distance();
-            let reordered = layout.reordered(&b.shot, &a.shot).unwrap();
-            if a.truth == b.truth {
-                assert!(
-                    layout.same(Some(&b.shot), Some(&a.shot)).unwrap(),
-                    "{} recaptured: judged different",
-                    a.truth
-                );
-                by_reordering += usize::from(grid_far && reordered);
-            } else {
-                assert!(
-                    !(grid_far && reordered && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()),
-                    "{} and {} merged by a reordering",
-                    a.truth,
-                    b.truth
-                );
-            }
+    for (a, b) in structural_pairs(&seen) {
+        let grid_far = layout.distance(&b.shot, &a.shot).unwrap() > layout.max_distance();
+        let reordered = layout.reordered(&b.shot, &a.shot).unwrap();
+        if a.truth == b.truth {
+            assert!(
+                layout.same(Some(&b.shot), Some(&a.shot)).unwrap(),
+                "{} recaptured: judged different",
+                a.truth
+            );
+            by_reordering += usize::from(grid_far && reordered);
+        } else {
+            assert!(
+                !(grid_far && reordered && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()),
+                "{} and {} merged by a reordering",
+                a.truth,
+                b.truth
+            );
         }
     }
     assert!(by_reordering > 0, "no recapture needed the band comparison");
