@@ -118,6 +118,13 @@ struct RunArgs {
     /// Take screenshots (written to DIR/screens/; the visual judge compares them).
     #[arg(long)]
     screenshots: bool,
+    /// Visual judge (with --screenshots): `layout` (default), `phash`, `always-same`, or
+    /// `vlm` (a model through the --vlm-* flags; the layout judge answers when the model
+    /// cannot).
+    #[arg(long, value_name = "NAME", value_parser = parse_judge, requires = "screenshots")]
+    judge: Option<String>,
+    #[command(flatten)]
+    vlm: crate::vlm::VlmArgs,
     /// SAGE region budgets `nav,func,homog,distract` (default 40,30,2,0).
     #[arg(long, value_name = "N,N,N,N", value_parser = parse_budgets)]
     budgets: Option<Budgets>,
@@ -171,6 +178,34 @@ struct FaultsArgs {
     /// Print the table as JSON.
     #[arg(long)]
     json: bool,
+}
+
+fn parse_judge(s: &str) -> Result<String, String> {
+    if s == "vlm" || sage_graph::JUDGE_NAMES.contains(&s) {
+        Ok(s.to_string())
+    } else {
+        Err(format!(
+            "unknown judge {s:?}: expected vlm, {}",
+            sage_graph::JUDGE_NAMES.join(", ")
+        ))
+    }
+}
+
+/// The model's judge for runs on `package` when the settings name `vlm`, built on first
+/// use (its cache and run log under `out`); `None` otherwise.
+fn model_judge(
+    settings: &SimRunSettings,
+    vlm: &crate::vlm::VlmArgs,
+    out: &Path,
+    package: &str,
+) -> anyhow::Result<Option<Box<dyn sage_graph::VisualJudge>>> {
+    if !(settings.screenshots && settings.judge.as_deref() == Some("vlm")) {
+        return Ok(None);
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let model = Arc::new(vlm.build(out).context("--judge vlm")?);
+    let judge = crate::vlm::VlmJudge::new(model, package, vlm.vlm_prompts.as_deref())?;
+    Ok(Some(Box::new(judge)))
 }
 
 fn parse_policy(s: &str) -> Result<Policy, String> {
@@ -324,6 +359,7 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         }
         s.checkpoint_every = a.checkpoint_every;
         s.screenshots = a.screenshots;
+        s.judge.clone_from(&a.judge);
         if let Some(b) = a.budgets {
             s.budgets = b;
         }
@@ -347,7 +383,8 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         if cp.is_some() {
             bail!("--resume of a run on ADB devices is not supported; start a new run");
         }
-        return crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json);
+        let judge = |package: &str| model_judge(&settings, &a.vlm, &out, package);
+        return crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json, &judge);
     }
     let app = match open_device(&app_spec, &devices)? {
         OpenedDevice::Sim(app) => app,
@@ -361,8 +398,17 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
     let bar = progress(settings.steps, settings.policy.name());
     bar.set_position(done_before);
     let mut tick = |ex: &sage_explore::Explorer| bar.set_position(ex.session().steps());
-    let (_, report) = explore_sim(app, &settings, Some(&out), cp.as_ref(), &cli, &mut tick)
-        .with_context(|| format!("exploring {app_spec}"))?;
+    let judge = model_judge(&settings, &a.vlm, &out, &app.package)?;
+    let (_, report) = sage_explore::explore_sim_judged(
+        app,
+        &settings,
+        judge,
+        Some(&out),
+        cp.as_ref(),
+        &cli,
+        &mut tick,
+    )
+    .with_context(|| format!("exploring {app_spec}"))?;
     bar.finish_and_clear();
     let seconds = seconds_before + started.elapsed().as_secs_f64();
     // Record the total time for a later resume.

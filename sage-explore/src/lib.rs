@@ -28,6 +28,7 @@ pub use explorer::{
     RandomExplorer, RecoveryMoves, RegionAnnotator, RegionMap, RunConfig, RunStats, SageExplorer,
     SageState, SearchOrder, Session, SessionState, SimRunReport, SimRunSettings, TruthLog,
     TruthTap, control_key, curve_csv, dedup_quality, droidbot_events, droidbot_state_key,
-    events_jsonl, explore_sim, false_merges, files, load_run, normalised_bounds, recorded_settings,
-    sage_candidates, save_run, semantic_signature, write_atomic,
+    events_jsonl, explore_sim, explore_sim_judged, false_merges, files, load_run,
+    normalised_bounds, recorded_settings, sage_candidates, save_run, semantic_signature,
+    write_atomic,
 };

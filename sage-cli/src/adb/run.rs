@@ -8,7 +8,7 @@ use anyhow::{Context as _, bail};
 use sage_explore::{
     Device, Explorer, HeuristicAnnotator, RunConfig, SimRunSettings, files, save_run,
 };
-use sage_graph::ScreenDeduper;
+use sage_graph::{ScreenDeduper, VisualJudge};
 use serde_json::{Value, json};
 
 use super::{AdbDevice, AdbOptions, AdbServer};
@@ -79,6 +79,30 @@ pub fn device_dir(out: &Path, serial: &str, several: bool) -> PathBuf {
     out.join(safe)
 }
 
+/// Makes the visual judge of a run on the app of this package, when the caller has one
+/// of its own (a model's); `None` takes the judge the settings name.
+pub type JudgeFactory<'a> =
+    dyn Fn(&str) -> anyhow::Result<Option<Box<dyn VisualJudge>>> + Sync + 'a;
+
+/// What a run reports to and asks of its caller.
+pub struct RunHooks<'a> {
+    /// Called with the serial and the steps done after every step.
+    pub progress: &'a (dyn Fn(&str, u64) + Sync),
+    /// The judge of each device's run.
+    pub judge: &'a JudgeFactory<'a>,
+}
+
+#[cfg(test)]
+impl RunHooks<'_> {
+    /// No progress, the judges the settings name.
+    pub fn none() -> RunHooks<'static> {
+        RunHooks {
+            progress: &|_, _| {},
+            judge: &|_| Ok(None),
+        }
+    }
+}
+
 /// Explores `app` on one device until the budget is spent; writes `out`.
 pub fn explore_one(
     server: &AdbServer,
@@ -87,8 +111,9 @@ pub fn explore_one(
     settings: &SimRunSettings,
     out: &Path,
     cli: &Value,
-    progress: &(dyn Fn(&str, u64) + Sync),
+    hooks: &RunHooks<'_>,
 ) -> anyhow::Result<DeviceRun> {
+    let progress = hooks.progress;
     let started = Instant::now();
     let options = AdbOptions {
         screenshots: settings.screenshots,
@@ -102,7 +127,7 @@ pub fn explore_one(
     }
     let size = dev.screen_size();
     // The same dedup rule as a simulated run's, so that the two compare exactly.
-    let (config, judge) = settings.dedup()?;
+    let (config, judge) = settings.dedup_with((hooks.judge)(dev.app_package())?)?;
     let mut ex = Explorer::new(
         settings.policy,
         settings.seed,
@@ -155,7 +180,7 @@ pub fn explore_adb(
     settings: &SimRunSettings,
     out: &Path,
     cli: &Value,
-    progress: &(dyn Fn(&str, u64) + Sync),
+    hooks: &RunHooks<'_>,
 ) -> anyhow::Result<Vec<DeviceRun>> {
     let serials: Vec<&str> = devices
         .iter()
@@ -188,7 +213,7 @@ pub fn explore_adb(
             .map(|(serial, app)| {
                 let dir = device_dir(out, serial, several);
                 let server = &server;
-                scope.spawn(move || explore_one(server, serial, app, settings, &dir, cli, progress))
+                scope.spawn(move || explore_one(server, serial, app, settings, &dir, cli, hooks))
             })
             .collect();
         handles
@@ -227,6 +252,7 @@ pub fn explore_cli(
     settings: &SimRunSettings,
     out: &Path,
     json_out: bool,
+    judge: &JudgeFactory<'_>,
 ) -> anyhow::Result<crate::util::Outcome> {
     if apps.is_empty() {
         bail!("--device adb:SERIAL needs --app PKG[/ACTIVITY]");
@@ -252,7 +278,11 @@ pub fn explore_cli(
         d.insert(serial.to_string(), steps);
         bar.set_position(d.values().sum());
     };
-    let runs = explore_adb(devices, apps, settings, out, &cli, &tick)?;
+    let hooks = RunHooks {
+        progress: &tick,
+        judge,
+    };
+    let runs = explore_adb(devices, apps, settings, out, &cli, &hooks)?;
     bar.finish_and_clear();
     if json_out {
         let v = match runs.as_slice() {
@@ -340,7 +370,7 @@ mod tests {
             &settings,
             &via_adb,
             &json!(null),
-            &|_, _| {},
+            &RunHooks::none(),
         )
         .unwrap();
         assert_eq!(run.steps, 200);

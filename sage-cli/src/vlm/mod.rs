@@ -8,7 +8,7 @@
 //! `SAGE_VLM_API_KEY` ([`VlmArgs`]); the key is wrapped in [`ApiKey`], which never
 //! prints.
 
-// Parts of the API (client counters, the judge, annotator, describer, rephraser and
+// Parts of the API (client counters, the annotator, describer, rephraser and
 // teacher seams) are exercised by the tests but not yet selectable from every command.
 #![allow(dead_code)]
 
@@ -21,3 +21,4 @@ mod seams;
 mod tests;
 
 pub use args::{VlmArgs, offline_agent};
+pub use seams::VlmJudge;

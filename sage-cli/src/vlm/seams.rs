@@ -16,7 +16,7 @@ use sage_eval::{
 };
 use sage_explore::{HeuristicAnnotator, RegionAnnotator, RegionMap};
 use sage_graph::{
-    PerceptualHashJudge, Region, Screen, ScreenId, Screenshot, Transition, UiGraph, VisualJudge,
+    LayoutJudge, Region, Screen, ScreenId, Screenshot, Transition, UiGraph, VisualJudge,
 };
 use sage_perturb::{Rephraser, RuleRephraser};
 use sage_prior::{Describer, PriorStep, StepText, XmlDescriber};
@@ -44,14 +44,15 @@ fn text_field(v: &Value, name: &str) -> Result<String, String> {
     Ok(s.to_string())
 }
 
-/// The visual judge of a VLM: sends both screenshots; the perceptual hash decides when
-/// a screenshot is missing or the model gives no usable answer.
+/// The visual judge of a VLM: sends both screenshots; the layout judge (the default
+/// without a model) decides when a screenshot is missing or the model gives no usable
+/// answer.
 #[derive(Debug)]
 pub struct VlmJudge {
     vlm: Arc<Vlm>,
     prompt: Template,
     app: String,
-    fallback: PerceptualHashJudge,
+    fallback: LayoutJudge,
 }
 
 impl VlmJudge {
@@ -61,7 +62,7 @@ impl VlmJudge {
             vlm,
             prompt: template("judge.v1.txt", prompts)?,
             app: app.to_string(),
-            fallback: PerceptualHashJudge::default(),
+            fallback: LayoutJudge::default(),
         })
     }
 }

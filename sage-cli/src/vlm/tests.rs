@@ -476,7 +476,7 @@ fn annotator_rejects_unknown_indices_and_keeps_heuristics() {
 }
 
 #[test]
-fn judge_asks_with_both_images_and_uses_phash_without_them() {
+fn judge_asks_with_both_images_and_uses_the_layout_judge_without_them() {
     use sage_graph::VisualJudge as _;
     let m = FakeModel::start(vec![Play::Answer(
         r#"{"same": false, "confidence": 0.8}"#.into(),
@@ -496,7 +496,7 @@ fn judge_asks_with_both_images_and_uses_phash_without_them() {
             .len(),
         3
     );
-    // A missing screenshot: the perceptual-hash judge agrees, no request.
+    // A missing screenshot: the layout judge agrees, no request.
     assert!(j.same(Some(&a), None).unwrap());
     assert_eq!(m.hits(), 1);
 }
@@ -564,5 +564,56 @@ fn teacher_rejects_verdicts_and_rephraser_is_repeatable() {
     assert_eq!(
         t.thought(&ctx).unwrap(),
         "Settings is on screen and serves the goal."
+    );
+}
+
+/// `sage explore --judge vlm`: the model is asked about the structural candidates of a
+/// simulated run; when it cannot answer (HTTP 500 on every attempt) the layout judge
+/// decides, so the graph is byte for byte that of a run with the layout judge; a model
+/// that calls every pair different keeps more screens apart.
+#[test]
+fn an_exploration_with_the_model_judge_falls_back_to_the_layout_judge() {
+    let app = Arc::new(sage_explore::generate(1, sage_explore::DEFAULT_SCREENS).unwrap());
+    let mut settings = sage_explore::SimRunSettings::new(sage_explore::Policy::Sage, 1, 80);
+    settings.screenshots = true;
+    let dir = tempfile::tempdir().unwrap();
+    let run = |judge: Option<Box<dyn sage_graph::VisualJudge>>, name: &str| {
+        let out = dir.path().join(name);
+        let (_, report) = sage_explore::explore_sim_judged(
+            Arc::clone(&app),
+            &settings,
+            judge,
+            Some(&out),
+            None,
+            &json!(null),
+            &mut |_| {},
+        )
+        .unwrap();
+        (report, std::fs::read(out.join("graph.json")).unwrap())
+    };
+    let model_judge = |m: &FakeModel| -> Option<Box<dyn sage_graph::VisualJudge>> {
+        let vlm = Arc::new(Vlm::new(
+            VlmClient::new(config(&m.url, None)),
+            RunLog::memory(),
+        ));
+        Some(Box::new(VlmJudge::new(vlm, &app.package, None).unwrap()))
+    };
+    let (layout, layout_graph) = run(None, "layout");
+    let down = FakeModel::start(vec![Play::Status(500, "{}")]);
+    let (fallback, fallback_graph) = run(model_judge(&down), "down");
+    assert!(down.hits() > 0, "the model was never asked");
+    assert_eq!(fallback.unique_screens, layout.unique_screens);
+    assert!(
+        fallback_graph == layout_graph,
+        "the fallback is not the layout judge"
+    );
+    let never_same = FakeModel::start(vec![Play::Answer(r#"{"same": false}"#.into())]);
+    let (apart, _) = run(model_judge(&never_same), "apart");
+    assert!(never_same.hits() > 0);
+    assert!(
+        apart.unique_screens > layout.unique_screens,
+        "{} screens with a model that merges nothing, {} with the layout judge",
+        apart.unique_screens,
+        layout.unique_screens
     );
 }

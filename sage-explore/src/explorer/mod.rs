@@ -37,7 +37,8 @@ pub use session::{
     RecoveryMoves, RunConfig, RunStats, Session, SessionState,
 };
 pub use simrun::{
-    FALSE_MERGES_KEPT, Mark, SimRunReport, SimRunSettings, explore_sim, recorded_settings,
+    FALSE_MERGES_KEPT, Mark, SimRunReport, SimRunSettings, explore_sim, explore_sim_judged,
+    recorded_settings,
 };
 
 use sage_graph::ScreenDeduper;

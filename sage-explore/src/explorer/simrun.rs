@@ -147,16 +147,36 @@ impl SimRunSettings {
     /// compare exactly.
     ///
     /// # Errors
-    /// [`ExploreError::Setting`] when `judge` names no judge of `sage_graph::JUDGE_NAMES`.
+    /// [`ExploreError::Setting`] when `judge` names no judge of `sage_graph::JUDGE_NAMES`
+    /// (`vlm`, the model's judge, is built by the binary: see [`SimRunSettings::dedup_with`]).
     pub fn dedup(&self) -> ExploreResult<(DedupConfig, Box<dyn VisualJudge>)> {
+        self.dedup_with(None)
+    }
+
+    /// [`SimRunSettings::dedup`] with the judge `given` by the caller when screenshots are
+    /// on (a model's judge, which this crate cannot build); `None` is `dedup`.
+    ///
+    /// # Errors
+    /// [`ExploreError::Setting`] when `judge` names no judge of `sage_graph::JUDGE_NAMES`
+    /// and none is given.
+    pub fn dedup_with(
+        &self,
+        given: Option<Box<dyn VisualJudge>>,
+    ) -> ExploreResult<(DedupConfig, Box<dyn VisualJudge>)> {
         let config = DedupConfig {
             tau_xml: self.tau_xml,
             ..DedupConfig::default()
         };
-        let judge: Box<dyn VisualJudge> = match (self.screenshots, self.judge.as_deref()) {
-            (false, _) => Box::new(AlwaysSame),
-            (true, None) => Box::new(LayoutJudge::default()),
-            (true, Some(name)) => sage_graph::judge_by_name(name).ok_or_else(|| {
+        let judge: Box<dyn VisualJudge> = match (self.screenshots, self.judge.as_deref(), given) {
+            (false, _, _) => Box::new(AlwaysSame),
+            (true, _, Some(j)) => j,
+            (true, None, None) => Box::new(LayoutJudge::default()),
+            (true, Some("vlm"), None) => {
+                return Err(ExploreError::Setting(
+                    "field `judge`: the vlm judge needs a model endpoint (sage explore --vlm-url URL --vlm-model NAME)".into(),
+                ));
+            }
+            (true, Some(name), None) => sage_graph::judge_by_name(name).ok_or_else(|| {
                 ExploreError::Setting(format!(
                     "field `judge`: unknown visual judge {name:?} (known: {})",
                     sage_graph::JUDGE_NAMES.join(", ")
@@ -193,8 +213,25 @@ pub fn explore_sim(
     cli: &serde_json::Value,
     progress: &mut dyn FnMut(&Explorer),
 ) -> ExploreResult<(Explorer, SimRunReport)> {
+    explore_sim_judged(app, settings, None, out, resume, cli, progress)
+}
+
+/// [`explore_sim`] with the visual judge `judge` when screenshots are on (see
+/// [`SimRunSettings::dedup_with`]): how the binary runs with a model's judge.
+///
+/// # Errors
+/// As [`explore_sim`].
+pub fn explore_sim_judged(
+    app: Arc<SimApp>,
+    settings: &SimRunSettings,
+    judge: Option<Box<dyn VisualJudge>>,
+    out: Option<&Path>,
+    resume: Option<&Checkpoint>,
+    cli: &serde_json::Value,
+    progress: &mut dyn FnMut(&Explorer),
+) -> ExploreResult<(Explorer, SimRunReport)> {
     let mut extra = SimExtra::default();
-    let (config, judge) = settings.dedup()?;
+    let (config, judge) = settings.dedup_with(judge)?;
     if let Some(cp) = resume {
         extra = serde_json::from_value(cp.extra.get("sim").cloned().unwrap_or_default())
             .map_err(|e| ExploreError::Setting(format!("checkpoint extra.sim: {e}")))?;
@@ -333,6 +370,14 @@ mod tests {
         assert_eq!(s.dedup().unwrap().1.name(), "layout", "the default");
         s.judge = Some("phash".into());
         assert_eq!(s.dedup().unwrap().1.name(), "phash");
+        s.judge = Some("vlm".into());
+        let err = s.dedup().err().expect("vlm needs a model").to_string();
+        assert!(err.contains("--vlm-url"), "{err}");
+        assert_eq!(
+            s.dedup_with(Some(Box::new(AlwaysSame))).unwrap().1.name(),
+            "always-same",
+            "a given judge is used"
+        );
         s.judge = Some("nope".into());
         let err = s
             .dedup()
