@@ -206,6 +206,13 @@ impl LayoutBands {
     /// contained in them (a moved band is cut at another phase of the grid, which can
     /// add or drop a row pattern at its edges) and whose height is at most one row
     /// apart, the pairing not the identity.
+    ///
+    /// The pairing is greedy (each band takes its own place when it fits, else the first
+    /// free band that fits), so it can miss a reordering but never reports one that is
+    /// not there.
+    ///
+    /// # Complexity
+    /// O(b² · p²) for b bands (at most 32) of at most p row patterns each.
     pub fn reordered(&self, other: &LayoutBands) -> bool {
         if self.0.len() != other.0.len() || self.0.len() < 2 {
             return false;
