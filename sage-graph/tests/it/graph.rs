@@ -809,8 +809,9 @@ fn html_export_is_self_contained() {
 }
 
 /// The real dumps whose every window is inset from the display's left and top edges are
-/// the dialogs among them (sign-out and help dialogs, an error alert, a USB prompt, a
-/// permission prompt, a progress dialog) plus the automotive display's side panel; every
+/// the dialogs among them (sign-out and help dialogs, an error alert, a USB prompt, an
+/// email alert, a permission prompt, a progress dialog, a "Timeline data deleted" notice)
+/// plus the automotive display's side panel; every
 /// other dump is a full screen, whose text is content and has no dialog key.
 #[test]
 fn real_dialogs_are_keyed_by_their_text() {
@@ -843,6 +844,7 @@ fn real_dialogs_are_keyed_by_their_text() {
         "chaos_monkey/296d4e0d3e/window_dump.xml",
         "chaos_monkey/c0e20ab4e4/window_dump.xml",
         "safeum/75dd1a7741/window_dump.xml",
+        "llamatouch_evaluator/evaluator/testbed_evaluation/tests/test_case/click_test_case/case1/10.xml",
     ] {
         assert!(
             names.contains(&expected),
