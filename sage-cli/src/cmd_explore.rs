@@ -191,20 +191,31 @@ fn parse_judge(s: &str) -> Result<String, String> {
     }
 }
 
-/// The model's judge for runs on `package` when the settings name `vlm`, built on first
-/// use (its cache and run log under `out`); `None` otherwise.
-fn model_judge(
+/// The model behind `--judge vlm`, when the settings name that judge: one for the whole
+/// run (every device shares its response cache and its run log, both under `out`).
+fn judge_model(
     settings: &SimRunSettings,
     vlm: &crate::vlm::VlmArgs,
     out: &Path,
-    package: &str,
-) -> anyhow::Result<Option<Box<dyn sage_graph::VisualJudge>>> {
+) -> anyhow::Result<Option<Arc<crate::vlm::Vlm>>> {
     if !(settings.screenshots && settings.judge.as_deref() == Some("vlm")) {
         return Ok(None);
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let model = Arc::new(vlm.build(out).context("--judge vlm")?);
-    let judge = crate::vlm::VlmJudge::new(model, package, vlm.vlm_prompts.as_deref())?;
+    Ok(Some(Arc::new(vlm.build(out).context("--judge vlm")?)))
+}
+
+/// The model's judge for screens of `package`, `None` without a model (the settings'
+/// judge then decides).
+fn model_judge(
+    model: Option<&Arc<crate::vlm::Vlm>>,
+    vlm: &crate::vlm::VlmArgs,
+    package: &str,
+) -> anyhow::Result<Option<Box<dyn sage_graph::VisualJudge>>> {
+    let Some(model) = model else {
+        return Ok(None);
+    };
+    let judge = crate::vlm::VlmJudge::new(Arc::clone(model), package, vlm.vlm_prompts.as_deref())?;
     Ok(Some(Box::new(judge)))
 }
 
@@ -383,7 +394,8 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         if cp.is_some() {
             bail!("--resume of a run on ADB devices is not supported; start a new run");
         }
-        let judge = |package: &str| model_judge(&settings, &a.vlm, &out, package);
+        let model = judge_model(&settings, &a.vlm, &out)?;
+        let judge = |package: &str| model_judge(model.as_ref(), &a.vlm, package);
         return crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json, &judge);
     }
     let app = match open_device(&app_spec, &devices)? {
@@ -398,7 +410,8 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
     let bar = progress(settings.steps, settings.policy.name());
     bar.set_position(done_before);
     let mut tick = |ex: &sage_explore::Explorer| bar.set_position(ex.session().steps());
-    let judge = model_judge(&settings, &a.vlm, &out, &app.package)?;
+    let model = judge_model(&settings, &a.vlm, &out)?;
+    let judge = model_judge(model.as_ref(), &a.vlm, &app.package)?;
     let (_, report) = sage_explore::explore_sim_judged(
         app,
         &settings,

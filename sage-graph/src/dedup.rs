@@ -1049,7 +1049,7 @@ impl DedupOutcome {
     }
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 struct Representative {
     activity: Option<String>,
     screenshot: Option<Screenshot>,
@@ -1157,14 +1157,7 @@ impl ScreenDeduper {
     fn reserve_id(&mut self, id: ScreenId) {
         let i = id.0 as usize;
         if self.reps.len() <= i {
-            self.reps.resize(
-                i + 1,
-                Representative {
-                    activity: None,
-                    screenshot: None,
-                    dialog: None,
-                },
-            );
+            self.reps.resize_with(i + 1, Representative::default);
         }
     }
 
@@ -1175,18 +1168,8 @@ impl ScreenDeduper {
             .entry(package.to_string())
             .or_insert_with(|| DedupIndex::new(tau))
             .insert(id, paths);
-        let i = id.0 as usize;
-        if self.reps.len() <= i {
-            self.reps.resize(
-                i + 1,
-                Representative {
-                    activity: None,
-                    screenshot: None,
-                    dialog: None,
-                },
-            );
-        }
-        self.reps[i] = Representative {
+        self.reserve_id(id);
+        self.reps[id.0 as usize] = Representative {
             activity: activity.map(str::to_string),
             screenshot,
             dialog: obs.dialog,
@@ -1243,15 +1226,7 @@ impl ScreenDeduper {
         screenshot_ref: Option<String>,
         activity: Option<&str>,
     ) -> Result<DedupOutcome> {
-        if graph.screen_count() != self.reps.len() {
-            return Err(GraphError::Judge {
-                message: format!(
-                    "the graph has {} screens but the deduper knows {}; build the deduper with ScreenDeduper::from_graph",
-                    graph.screen_count(),
-                    self.reps.len()
-                ),
-            });
-        }
+        self.check_in_step(graph)?;
         let paths = screen.control_paths();
         let package = screen.package().to_string();
         let obs = Observed {
@@ -1267,17 +1242,52 @@ impl ScreenDeduper {
             }
             return Ok(DedupOutcome::Existing(c.id));
         }
+        self.add_into(graph, screen, &obs, screenshot_ref)
+            .map(DedupOutcome::New)
+    }
+
+    /// Adds `screen` to `graph` and to this deduper as a new screen, without asking
+    /// whether it is an existing one: for a caller that already asked [`ScreenDeduper::find`]
+    /// (and, say, wrote the screenshot to a file in between). `obs` describes `screen`
+    /// (its paths, package, activity and dialog key); its screenshot is the one the
+    /// deduper keeps for later comparisons; `screenshot_ref` goes into the node.
+    ///
+    /// # Errors
+    /// [`GraphError::Judge`] when `graph` does not hold exactly the screens this deduper
+    /// knows.
+    pub fn add_into(
+        &mut self,
+        graph: &mut UiGraph,
+        screen: Screen,
+        obs: &Observed<'_>,
+        screenshot_ref: Option<String>,
+    ) -> Result<ScreenId> {
+        self.check_in_step(graph)?;
         let node = ScreenNode {
-            paths: paths.clone(),
-            package: package.clone(),
-            activity: activity.map(str::to_string),
+            paths: obs.paths.clone(),
+            package: obs.package.to_string(),
+            activity: obs.activity.map(str::to_string),
             screenshot: screenshot_ref,
             members: 1,
             screen,
         };
         let id = graph.add_screen(node);
-        self.add(id, &obs, screenshot.cloned());
-        Ok(DedupOutcome::New(id))
+        self.add(id, obs, obs.screenshot.cloned());
+        Ok(id)
+    }
+
+    /// The graph kept in step must hold exactly the screens this deduper knows.
+    fn check_in_step(&self, graph: &UiGraph) -> Result<()> {
+        if graph.screen_count() == self.reps.len() {
+            return Ok(());
+        }
+        Err(GraphError::Judge {
+            message: format!(
+                "the graph has {} screens but the deduper knows {}; build the deduper with ScreenDeduper::from_graph",
+                graph.screen_count(),
+                self.reps.len()
+            ),
+        })
     }
 }
 

@@ -21,4 +21,5 @@ mod seams;
 mod tests;
 
 pub use args::{VlmArgs, offline_agent};
+pub use ask::Vlm;
 pub use seams::VlmJudge;

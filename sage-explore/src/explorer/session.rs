@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use sage_graph::{
-    Action, DedupOutcome, Region, Screen, ScreenDeduper, ScreenId, Screenshot, Transition, UiGraph,
+    Action, Region, Screen, ScreenDeduper, ScreenId, Screenshot, Transition, UiGraph,
 };
 use serde::{Deserialize, Serialize};
 
@@ -611,12 +611,13 @@ impl Session {
         let bytes = shot.map(|b| Screenshot::Bytes(Arc::from(b)));
         let paths = screen.control_paths();
         let package = screen.package().to_string();
+        let dialog = screen.dialog_text_key();
         let obs = sage_graph::Observed {
             paths: &paths,
             screenshot: bytes.as_ref(),
             package: &package,
             activity,
-            dialog: screen.dialog_text_key(),
+            dialog,
         };
         if let Some(c) = self.dedup.find(&obs).map_err(graph_err)? {
             if let Some(n) = self.graph.screen_mut(c.id) {
@@ -637,14 +638,19 @@ impl Session {
             }
             (_, other) => (other, None),
         };
-        let out = self
+        // A new screen: `find` said so, so it is added without asking again.
+        let obs = sage_graph::Observed {
+            paths: &paths,
+            screenshot: shot.as_ref(),
+            package: &package,
+            activity,
+            dialog,
+        };
+        let id = self
             .dedup
-            .observe_into(&mut self.graph, screen, shot.as_ref(), file, activity)
+            .add_into(&mut self.graph, screen, &obs, file)
             .map_err(graph_err)?;
-        Ok(match out {
-            DedupOutcome::Existing(id) => (id, false),
-            DedupOutcome::New(id) => (id, true),
-        })
+        Ok((id, true))
     }
 
     /// Performs `action` (one step per attempt), observes where it landed and records
