@@ -204,45 +204,79 @@ impl VisualJudge for PerceptualHashJudge {
 // ---------------------------------------------------------------------------------------
 
 /// An open-addressing map from control-path id to dense token number: 12 bytes a slot
-/// (half of a general-purpose map), linear probing from `id * capacity / 2^64` (the id
-/// is already a uniform 64-bit hash), at most 85% full. Id 0 is kept aside so that 0
-/// can mark empty slots.
+/// (id and token side by side, so a lookup usually reads one cache line), *ordered*
+/// linear probing from `id * capacity / 2^64` (the id is already a uniform 64-bit hash,
+/// and this home slot grows with the id), at most 85% full. Id 0 is kept aside so that
+/// 0 can mark empty slots.
+///
+/// Ordered (Amble and Knuth's ordered hash table): the stored ids ascend along the
+/// array. Since the home slot of an id never decreases as the id grows, an id sits at or
+/// after its home with only occupied slots between, and a search stops at the first
+/// empty slot *or larger id*: a missing id costs about as few probes as a present one
+/// (with plain linear probing it costs several times more at this load, and a quarter
+/// of the lookups of a new screen are missing ids). The array does not wrap around: the
+/// slots after the last home slot take the overflow, and the map grows if they run out.
+/// Growing is one sequential pass (the ids come out in order).
 #[derive(Clone, Debug, Default)]
 struct TokenMap {
-    keys: Vec<u64>,
-    vals: Vec<u32>,
+    /// `[id low half, id high half, token]`; id 0 = empty. `homes` home slots, then
+    /// overflow slots.
+    slots: Vec<[u32; 3]>,
+    homes: usize,
     len: usize,
     zero: Option<u32>,
 }
 
+/// Overflow slots allocated after the home slots of a [`TokenMap`].
+const OVERFLOW: usize = 64;
+
+/// The id stored in `slot` (0 when empty).
+#[inline]
+fn slot_key(slot: &[u32; 3]) -> u64 {
+    u64::from(slot[0]) | u64::from(slot[1]) << 32
+}
+
 impl TokenMap {
-    /// The home slot of `key`: `key * cap / 2^64` (uniform for uniform keys, any `cap`).
-    fn home(key: u64, cap: usize) -> usize {
-        ((u128::from(key) * cap as u128) >> 64) as usize
+    /// The home slot of `key`: `key * homes / 2^64` (uniform for uniform keys, any
+    /// `homes`, and never smaller for a larger key).
+    #[inline]
+    fn home(key: u64, homes: usize) -> usize {
+        ((u128::from(key) * homes as u128) >> 64) as usize
+    }
+
+    /// The slot holding `key`, or where it would go: the first slot at or after its home
+    /// that is empty or holds an id `>= key` (`slots.len()` when none).
+    #[inline]
+    fn position(&self, key: u64) -> usize {
+        let mut i = Self::home(key, self.homes);
+        while let Some(s) = self.slots.get(i) {
+            let k = slot_key(s);
+            if k == 0 || k >= key {
+                return i;
+            }
+            i += 1;
+        }
+        i
     }
 
     fn get(&self, key: u64) -> Option<u32> {
         if key == 0 {
             return self.zero;
         }
-        let cap = self.keys.len();
-        if cap == 0 {
+        if self.homes == 0 {
             return None;
         }
-        let mut i = Self::home(key, cap);
-        loop {
-            let k = self.keys[i];
-            if k == key {
-                return Some(self.vals[i]);
-            }
-            if k == 0 {
-                return None;
-            }
-            i += 1;
-            if i == cap {
-                i = 0;
-            }
+        let s = self.slots.get(self.position(key))?;
+        (slot_key(s) == key).then_some(s[2])
+    }
+
+    /// The slot `key` is looked up at first, if the map has any.
+    fn home_slots(&self, key: u64) -> Option<&[[u32; 3]]> {
+        if self.homes == 0 {
+            return None;
         }
+        let home = Self::home(key, self.homes);
+        self.slots.get(home..home + 6)
     }
 
     /// Inserts or overwrites.
@@ -255,64 +289,85 @@ impl TokenMap {
             return;
         }
         // At most 85% full; grow by half, so the average load stays near 70%.
-        if (self.len + 1) * 100 > self.keys.len() * 85 {
+        if (self.len + 1) * 100 > self.homes * 85 {
             self.grow();
         }
-        let cap = self.keys.len();
-        let mut i = Self::home(key, cap);
-        loop {
-            let k = self.keys[i];
-            if k == key {
-                self.vals[i] = val;
+        let i = self.position(key);
+        let new = [key as u32, (key >> 32) as u32, val];
+        match self.slots.get(i) {
+            Some(s) if slot_key(s) == key => {
+                self.slots[i][2] = val;
                 return;
             }
-            if k == 0 {
-                self.keys[i] = key;
-                self.vals[i] = val;
+            Some(_) => {}
+            None => {
+                self.slots.push(new);
                 self.len += 1;
                 return;
             }
-            i += 1;
-            if i == cap {
-                i = 0;
-            }
         }
+        // Shift the larger ids up to the next empty slot (appending one if there is none).
+        let empty = if let Some(off) = self.slots[i..].iter().position(|s| slot_key(s) == 0) {
+            i + off
+        } else {
+            self.slots.push([0; 3]);
+            self.slots.len() - 1
+        };
+        self.slots.copy_within(i..empty, i + 1);
+        self.slots[i] = new;
+        self.len += 1;
     }
 
     fn grow(&mut self) {
-        let cap = (self.keys.len() * 3 / 2).max(64);
-        let old_keys = std::mem::replace(&mut self.keys, vec![0; cap]);
-        let old_vals = std::mem::replace(&mut self.vals, vec![0; cap]);
-        for (k, v) in old_keys.into_iter().zip(old_vals) {
+        let homes = (self.homes * 3 / 2).max(64);
+        let old = std::mem::replace(&mut self.slots, Vec::with_capacity(homes + OVERFLOW));
+        self.slots.resize(homes + OVERFLOW, [0; 3]);
+        self.homes = homes;
+        // The ids ascend, so each goes to its home or just after the one before.
+        let mut next = 0usize;
+        for s in old {
+            let k = slot_key(&s);
             if k == 0 {
                 continue;
             }
-            let mut i = Self::home(k, cap);
-            while self.keys[i] != 0 {
-                i += 1;
-                if i == cap {
-                    i = 0;
-                }
+            let i = Self::home(k, homes).max(next);
+            if i < self.slots.len() {
+                self.slots[i] = s;
+            } else {
+                self.slots.push(s);
             }
-            self.keys[i] = k;
-            self.vals[i] = v;
+            next = i + 1;
         }
     }
 
     /// Every (key, value).
     fn iter(&self) -> impl Iterator<Item = (u64, u32)> + '_ {
         self.zero.map(|v| (0, v)).into_iter().chain(
-            self.keys
+            self.slots
                 .iter()
-                .zip(&self.vals)
-                .filter(|(k, _)| **k != 0)
-                .map(|(k, v)| (*k, *v)),
+                .filter(|s| slot_key(s) != 0)
+                .map(|s| (slot_key(s), s[2])),
         )
     }
 
     fn bytes(&self) -> usize {
-        self.keys.capacity() * 8 + self.vals.capacity() * 4
+        self.slots.capacity() * 12
     }
+}
+
+/// A software prefetch of the cache line holding `x` (a hint: no load, no fault).
+#[inline]
+fn prefetch<T>(x: &T) {
+    #[cfg(all(
+        any(target_arch = "x86", target_arch = "x86_64"),
+        target_feature = "sse"
+    ))]
+    safe_arch::prefetch_t0(x);
+    #[cfg(not(all(
+        any(target_arch = "x86", target_arch = "x86_64"),
+        target_feature = "sse"
+    )))]
+    let _ = x;
 }
 
 /// [`TokenMap`] split into 256 shards by the low byte of the id, so that growing the map
@@ -334,15 +389,13 @@ impl ShardedMap {
     fn get(&self, key: u64) -> Option<u32> {
         self.shards[(key & 0xff) as usize].get(key)
     }
-    /// Loads the home slot of `key` (key and value), to bring it into cache.
-    fn touch(&self, key: u64) -> u64 {
-        let shard = &self.shards[(key & 0xff) as usize];
-        let cap = shard.keys.len();
-        if cap == 0 {
-            return 0;
+    /// Asks the CPU to fetch the home slot of `key` into cache, without waiting for it:
+    /// many such requests are in flight at once.
+    fn prefetch(&self, key: u64) {
+        if let Some(s) = self.shards[(key & 0xff) as usize].home_slots(key) {
+            prefetch(&s[0]);
+            prefetch(&s[5]);
         }
-        let i = TokenMap::home(key, cap);
-        shard.keys[i] ^ u64::from(shard.vals[i])
     }
     fn insert(&mut self, key: u64, val: u32) {
         self.shards[(key & 0xff) as usize].insert(key, val);
@@ -606,10 +659,9 @@ impl DedupIndex {
         // The map is far larger than the caches and every lookup misses: touch every home
         // slot first with independent loads, which the CPU overlaps, so that the lookups
         // proper find their lines in cache.
-        std::hint::black_box(
-            ids.iter()
-                .fold(0u64, |acc, id| acc ^ self.token_of.touch(id.0)),
-        );
+        for id in ids {
+            self.token_of.prefetch(id.0);
+        }
         ids.iter()
             .map(|id| self.token_of.get(id.0).unwrap_or(NONE))
             .collect()
@@ -1353,6 +1405,53 @@ mod tests {
         }
         assert_eq!(m.get(12345), None);
         assert_eq!(m.iter().count(), keys.len());
+    }
+
+    /// Ordered probing keeps the ids ascending along the array (the invariant every
+    /// early stop relies on) and every slot at or after its home.
+    fn assert_ordered(m: &TokenMap) {
+        let mut last = 0u64;
+        for (i, s) in m.slots.iter().enumerate() {
+            let k = slot_key(s);
+            if k != 0 {
+                assert!(k > last, "ids out of order at slot {i}");
+                assert!(
+                    TokenMap::home(k, m.homes) <= i,
+                    "id before its home at slot {i}"
+                );
+                last = k;
+            }
+        }
+    }
+
+    proptest! {
+        /// The ordered map agrees with a `HashMap` through inserts, overwrites and
+        /// growth, for uniform ids and for ids crowded into the last home slots (which
+        /// overflow past the end of the array, where it appends).
+        #[test]
+        fn token_map_agrees_with_a_hash_map(
+            ops in proptest::collection::vec((any::<u64>(), any::<u32>(), 0u8..4), 1..600),
+        ) {
+            let mut m = TokenMap::default();
+            let mut want = std::collections::HashMap::new();
+            for (raw, val, kind) in ops {
+                let key = match kind {
+                    0 => raw,
+                    1 => u64::MAX - (raw % 512), // crowded at the end: overflow
+                    2 => raw % 8,                 // crowded at the start, with id 0
+                    _ => want.keys().next().copied().unwrap_or(raw), // an overwrite
+                };
+                m.insert(key, val);
+                want.insert(key, val);
+                prop_assert_eq!(m.get(key), Some(val));
+            }
+            assert_ordered(&m);
+            for (k, v) in &want {
+                prop_assert_eq!(m.get(*k), Some(*v));
+            }
+            prop_assert_eq!(m.get(u64::MAX - 600), want.get(&(u64::MAX - 600)).copied());
+            prop_assert_eq!(m.iter().count(), want.len());
+        }
     }
 
     #[test]
