@@ -297,30 +297,49 @@ struct ParseState {
     scanner: sage_graph::PathScanner,
 }
 
+thread_local! {
+    /// Each thread's [`ParseState`], kept for the whole run: rayon splits a chunk into
+    /// many jobs, and a state per job would grow its buffers (and fault in their pages)
+    /// again each time.
+    static PARSE_STATE: std::cell::RefCell<ParseState> = std::cell::RefCell::default();
+}
+
+/// Reads and scans one dump into (package, P(s)) with this thread's buffers.
+fn parse_file(p: &Path) -> Result<(String, ControlPathSet), String> {
+    PARSE_STATE.with_borrow_mut(|st| parse_file_with(p, st))
+}
+
 /// Reads and scans one dump into (package, P(s)), reusing `st`'s buffers.
-fn parse_file(p: &Path, st: &mut ParseState) -> Result<(String, ControlPathSet), String> {
+fn parse_file_with(p: &Path, st: &mut ParseState) -> Result<(String, ControlPathSet), String> {
     use std::io::Read as _;
     let limit = sage_graph::ParseLimits::default().max_bytes as u64;
-    let file = std::fs::File::open(p);
-    let len = file
-        .as_ref()
-        .ok()
-        .and_then(|f| f.metadata().ok())
-        .map(|m| m.len());
-    let (Ok(file), Some(len)) = (file, len.filter(|l| *l <= limit)) else {
-        // Unreadable or over the size limit: the full reader explains which.
+    let Ok(file) = std::fs::File::open(p) else {
+        // The full reader explains what is wrong.
         let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
         return Ok((screen.package().to_string(), screen.control_paths()));
     };
     st.buf.clear();
-    st.buf.reserve(len as usize + 1);
-    // `take` keeps a file that grows while being read within the limit.
-    file.take(limit + 1)
-        .read_to_end(&mut st.buf)
-        .map_err(|e| format!("{}: {e}", p.display()))?;
-    st.scanner
-        .scan(&st.buf, &p.display().to_string())
-        .map_err(|e| e.to_string())
+    // No size query first: the buffer keeps the capacity of the largest dump so far, so
+    // one read usually takes the whole file, and `take` stops one byte over the limit.
+    if let Err(e) = file.take(limit + 1).read_to_end(&mut st.buf) {
+        return Err(format!("{}: {e}", p.display()));
+    }
+    if st.buf.len() as u64 > limit {
+        // Over the size limit: the full reader says so.
+        let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
+        return Ok((screen.package().to_string(), screen.control_paths()));
+    }
+    // The file's name is needed only for an error message; borrowed when it is UTF-8.
+    let origin = p.to_str().map_or_else(
+        || std::borrow::Cow::Owned(p.display().to_string()),
+        std::borrow::Cow::Borrowed,
+    );
+    let out = st.scanner.scan(&st.buf, &origin).map_err(|e| e.to_string());
+    // A rare huge dump should not keep its buffer alive for the rest of the run.
+    if st.buf.capacity() > 8 << 20 {
+        st.buf = Vec::new();
+    }
+    out
 }
 
 /// Files per pipeline step: large enough to spread over the cores, small enough that
@@ -340,10 +359,7 @@ fn run_dedup(a: &DedupArgs) -> anyhow::Result<Outcome> {
     let parse_chunk = |k: usize| -> Vec<Result<(String, ControlPathSet), String>> {
         let lo = (k * DEDUP_CHUNK).min(files.len());
         let hi = ((k + 1) * DEDUP_CHUNK).min(files.len());
-        files[lo..hi]
-            .par_iter()
-            .map_init(ParseState::default, |st, p| parse_file(p, st))
-            .collect()
+        files[lo..hi].par_iter().map(|p| parse_file(p)).collect()
     };
     let chunks = files.len().div_ceil(DEDUP_CHUNK);
     let mut current = parse_chunk(0);

@@ -412,6 +412,9 @@ impl ShardedMap {
 /// tokens first seen after the last freeze, in order of first appearance.
 const FROZEN_BASE: u32 = 1 << 31;
 
+/// How many ids ahead [`DedupIndex::lookup`] prefetches.
+const AHEAD: usize = 24;
+
 /// No posting.
 const NONE: u32 = u32::MAX;
 /// A `first_posting` value with this bit set is `LIST | i`: the token is in two or more
@@ -656,15 +659,20 @@ impl DedupIndex {
     /// The token of every path of `paths` (NONE when unknown), in id order.
     fn lookup(&self, paths: &ControlPathSet) -> Vec<u32> {
         let ids = paths.ids();
-        // The map is far larger than the caches and every lookup misses: touch every home
-        // slot first with independent loads, which the CPU overlaps, so that the lookups
-        // proper find their lines in cache.
-        for id in ids {
+        // The map is far larger than the caches and every lookup misses: keep the home
+        // slots of the next AHEAD ids on their way into cache while looking up one, so
+        // that many misses overlap and the lines arrive just before they are read.
+        for id in ids.iter().take(AHEAD) {
             self.token_of.prefetch(id.0);
         }
-        ids.iter()
-            .map(|id| self.token_of.get(id.0).unwrap_or(NONE))
-            .collect()
+        let mut out = Vec::with_capacity(ids.len());
+        for (k, id) in ids.iter().enumerate() {
+            if let Some(next) = ids.get(k + AHEAD) {
+                self.token_of.prefetch(next.0);
+            }
+            out.push(self.token_of.get(id.0).unwrap_or(NONE));
+        }
+        out
     }
 
     /// The size of entry `slot` (`m` when it is the entry `e` being inserted).
