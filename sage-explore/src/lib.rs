@@ -7,6 +7,7 @@
 #![deny(missing_docs)]
 
 mod device;
+mod error;
 mod explorer;
 mod sim;
 
@@ -16,8 +17,8 @@ pub use sim::{
     BackRule, Control, ControlClass, DEFAULT_SCREENS, DRIFT_LOG_FORMAT_VERSION, DriftChange,
     DriftLog, DriftSettings, Effect, FaultConfig, FaultCounters, FaultKind, Field, ItemTemplate,
     KEYCODE_BACK, KEYCODE_DEL, KEYCODE_ENTER, KEYCODE_HOME, MAX_SCREENS, MIN_SCREENS, Realism,
-    SIM_FORMAT_VERSION, ScreenKind, ScreenRole, Section, SimApp, SimDevice, SimError, SimResult,
-    SimScreen, SimTruth, TextContent, TruthScreen, drift, generate, obfuscated,
+    SIM_FORMAT_VERSION, ScreenKind, ScreenRole, Section, SimApp, SimDevice, SimScreen, SimTruth,
+    TextContent, TruthScreen, drift, generate, obfuscated,
 };
 // explorer re-exports (explorer/):
 pub use explorer::{

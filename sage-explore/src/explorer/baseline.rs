@@ -24,9 +24,9 @@ use sage_graph::{Action, Screen, Target};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::{actionable, editable, fnv1a};
-use super::error::ExploreResult;
 use super::session::{Here, Session};
 use crate::device::Device;
+use crate::error::ExploreResult;
 
 /// DroidBot's search order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -6,9 +6,9 @@ use std::path::Path;
 use sage_graph::{ScreenId, ScreenNode, Transition, UiGraph};
 use serde::{Deserialize, Serialize};
 
-use super::error::{ExploreError, ExploreResult};
 use super::session::SessionState;
 use super::{Policy, PolicyState};
+use crate::error::{ExploreError, ExploreResult};
 
 /// `format_version` of `checkpoint.json`.
 pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;

@@ -9,7 +9,6 @@
 mod baseline;
 mod candidate;
 mod checkpoint;
-mod error;
 mod metrics;
 mod output;
 mod region;
@@ -19,6 +18,7 @@ mod simrun;
 
 use std::str::FromStr;
 
+pub use crate::error::{ExploreError, ExploreResult};
 pub use baseline::{
     GreedyExplorer, GreedyMemory, GreedyState, InputEvent, RandomExplorer, SearchOrder,
     droidbot_events, droidbot_state_key,
@@ -27,7 +27,6 @@ pub use candidate::{
     Candidate, control_key, normalised_bounds, sage_candidates, semantic_signature,
 };
 pub use checkpoint::{CHECKPOINT_FORMAT_VERSION, Checkpoint, EdgeDoc, GraphDoc, write_atomic};
-pub use error::{ExploreError, ExploreResult};
 pub use metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 pub use output::{curve_csv, events_jsonl, files, load_run, save_run};
 pub use region::{HeuristicAnnotator, RegionAnnotator, RegionMap};

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use super::Explorer;
 use super::checkpoint::{Checkpoint, write_atomic};
-use super::error::{ExploreError, ExploreResult};
+use crate::error::{ExploreError, ExploreResult};
 
 /// File names inside a run folder.
 pub mod files {

@@ -7,10 +7,10 @@ use sage_graph::{Action, Region, ScreenId, UiGraph};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::{Candidate, reaim, sage_candidates};
-use super::error::{ExploreError, ExploreResult};
 use super::region::RegionAnnotator;
 use super::session::{Event, Here, Session};
 use crate::device::Device;
+use crate::error::{ExploreError, ExploreResult};
 
 /// Per-region budgets: how many controls of one region instance of one screen are
 /// tried. The method's constraint is `B_nav >= B_func >> B_homog >= B_distract`, with

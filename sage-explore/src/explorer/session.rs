@@ -11,8 +11,8 @@ use sage_graph::{
 };
 use serde::{Deserialize, Serialize};
 
-use super::error::{ExploreError, ExploreResult};
 use crate::device::{Device, DeviceError};
+use crate::error::{ExploreError, ExploreResult};
 
 /// Settings of one run that every policy shares.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

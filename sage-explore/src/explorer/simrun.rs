@@ -8,7 +8,6 @@ use sage_graph::{AlwaysSame, DedupConfig, LayoutJudge, ScreenDeduper, VisualJudg
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
-use super::error::{ExploreError, ExploreResult};
 use super::metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 use super::output::{files, save_run};
 use super::region::HeuristicAnnotator;
@@ -16,6 +15,7 @@ use super::sage::Budgets;
 use super::session::RunConfig;
 use super::{Explorer, Policy};
 use crate::device::Device;
+use crate::error::{ExploreError, ExploreResult};
 use crate::sim::{FaultConfig, SimApp, SimDevice, SimTruth};
 
 /// Settings of one simulated run (recorded in its checkpoint, reused on resume).

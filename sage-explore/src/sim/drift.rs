@@ -8,12 +8,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::error::{SimError, SimResult};
 use super::model::{
     BackRule, Control, ControlClass, Effect, ScreenKind, ScreenRole, Section, SimApp, SimScreen,
     section_controls, section_controls_mut,
 };
 use super::render::mix;
+use crate::error::{ExploreError, ExploreResult};
 
 /// The `format_version` of drift logs.
 pub const DRIFT_LOG_FORMAT_VERSION: u32 = 1;
@@ -138,23 +138,23 @@ impl DriftLog {
     }
 
     /// Writes the log.
-    pub fn save(&self, path: &Path) -> SimResult<()> {
+    pub fn save(&self, path: &Path) -> ExploreResult<()> {
         let mut t = self.to_json();
         t.push('\n');
-        std::fs::write(path, t).map_err(|source| SimError::Io {
+        std::fs::write(path, t).map_err(|source| ExploreError::Io {
             path: path.to_path_buf(),
             source,
         })
     }
 
     /// Parses a log; `origin` names the input in errors.
-    pub fn from_json(text: &str, origin: &str) -> SimResult<Self> {
-        let log: DriftLog = serde_json::from_str(text).map_err(|e| SimError::Format {
+    pub fn from_json(text: &str, origin: &str) -> ExploreResult<Self> {
+        let log: DriftLog = serde_json::from_str(text).map_err(|e| ExploreError::App {
             origin: origin.to_string(),
             message: format!("line {}, column {}: {e}", e.line(), e.column()),
         })?;
         if log.format_version != DRIFT_LOG_FORMAT_VERSION {
-            return Err(SimError::Format {
+            return Err(ExploreError::App {
                 origin: origin.to_string(),
                 message: format!(
                     "field `format_version`: version {} is not supported (this build reads {DRIFT_LOG_FORMAT_VERSION})",
@@ -267,7 +267,11 @@ fn unique_id(app: &SimApp, base: &str) -> String {
 ///
 /// # Complexity
 /// O(changes x (screens + controls)).
-pub fn drift(app: &SimApp, seed: u64, settings: &DriftSettings) -> SimResult<(SimApp, DriftLog)> {
+pub fn drift(
+    app: &SimApp,
+    seed: u64,
+    settings: &DriftSettings,
+) -> ExploreResult<(SimApp, DriftLog)> {
     let mut v2 = app.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ 0xD41F_7000));
     let mut changes = Vec::new();

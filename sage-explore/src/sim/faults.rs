@@ -5,7 +5,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use super::error::SimError;
+use crate::error::ExploreError;
 
 /// A kind of device or app fault the simulator can inject.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -118,14 +118,14 @@ impl FaultConfig {
     /// `all`, RATE a number in `[0, 1]`. Later items override earlier ones, so
     /// `all=0.05,crash=0` is every fault at 5% except crashes. An empty string is no
     /// faults.
-    pub fn parse(spec: &str) -> Result<Self, SimError> {
+    pub fn parse(spec: &str) -> Result<Self, ExploreError> {
         let mut cfg = FaultConfig::none();
         if spec.trim().is_empty() {
             return Ok(cfg);
         }
         let mut position = 1usize;
         for item in spec.split(',') {
-            let err = |message: String| SimError::FaultSpec {
+            let err = |message: String| ExploreError::FaultSpec {
                 spec: spec.to_string(),
                 position,
                 message,
@@ -165,7 +165,7 @@ impl FaultConfig {
 }
 
 impl FromStr for FaultConfig {
-    type Err = SimError;
+    type Err = ExploreError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         FaultConfig::parse(s)
     }

@@ -6,12 +6,12 @@ use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::error::{SimError, SimResult};
 use super::model::{
     BackRule, Control, ControlClass, Effect, Field, ItemTemplate, SIM_FORMAT_VERSION, ScreenKind,
     ScreenRole, Section, SimApp, SimScreen, TextContent,
 };
 use super::render::{STORE_PACKAGE, mix};
+use crate::error::{ExploreError, ExploreResult};
 
 /// Smallest accepted `screens` for [`generate`].
 pub const MIN_SCREENS: usize = 40;
@@ -586,9 +586,9 @@ impl Gen {
 ///
 /// # Complexity
 /// O(screens).
-pub fn generate(seed: u64, screens: usize) -> SimResult<SimApp> {
+pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
     if !(MIN_SCREENS..=MAX_SCREENS).contains(&screens) {
-        return Err(SimError::Parameter(format!(
+        return Err(ExploreError::Parameter(format!(
             "screens: {screens} is out of range: generate between {MIN_SCREENS} and {MAX_SCREENS} functional screens"
         )));
     }

@@ -5,7 +5,6 @@
 
 mod device;
 mod drift;
-mod error;
 mod faults;
 mod generate;
 mod model;
@@ -15,7 +14,6 @@ pub use device::{
     KEYCODE_BACK, KEYCODE_DEL, KEYCODE_ENTER, KEYCODE_HOME, SimDevice, SimTruth, TruthScreen,
 };
 pub use drift::{DRIFT_LOG_FORMAT_VERSION, DriftChange, DriftLog, DriftSettings, drift};
-pub use error::{SimError, SimResult};
 pub use faults::{FaultConfig, FaultCounters, FaultKind};
 pub use generate::{DEFAULT_SCREENS, MAX_SCREENS, MIN_SCREENS, generate};
 pub use model::{

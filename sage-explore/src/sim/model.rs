@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::error::{SimError, SimResult};
+use crate::error::{ExploreError, ExploreResult};
 
 /// The `format_version` this build writes and reads.
 pub const SIM_FORMAT_VERSION: u32 = 1;
@@ -431,9 +431,9 @@ impl Realism {
 
 impl SimApp {
     /// Parses and validates an app model. `origin` names the input in errors.
-    pub fn from_json(text: &str, origin: &str) -> SimResult<Self> {
+    pub fn from_json(text: &str, origin: &str) -> ExploreResult<Self> {
         let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| SimError::Format {
+            serde_json::from_str(text).map_err(|e| ExploreError::App {
                 origin: origin.to_string(),
                 message: format!(
                     "line {}, column {}: invalid JSON: {e}",
@@ -447,7 +447,7 @@ impl SimApp {
         {
             Some(v) if v == u64::from(SIM_FORMAT_VERSION) => {}
             Some(v) => {
-                return Err(SimError::Format {
+                return Err(ExploreError::App {
                     origin: origin.to_string(),
                     message: format!(
                         "field `format_version`: version {v} is not supported (this build reads {SIM_FORMAT_VERSION})"
@@ -455,14 +455,14 @@ impl SimApp {
                 });
             }
             None => {
-                return Err(SimError::Format {
+                return Err(ExploreError::App {
                     origin: origin.to_string(),
                     message: "field `format_version`: missing or not a number".into(),
                 });
             }
         }
         // Deserialise from the text again (not the Value) so errors carry a position.
-        let app: SimApp = serde_json::from_str(text).map_err(|e| SimError::Format {
+        let app: SimApp = serde_json::from_str(text).map_err(|e| ExploreError::App {
             origin: origin.to_string(),
             message: format!("line {}, column {}: {e}", e.line(), e.column()),
         })?;
@@ -471,8 +471,8 @@ impl SimApp {
     }
 
     /// Reads and validates `app.json`.
-    pub fn load(path: &Path) -> SimResult<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+    pub fn load(path: &Path) -> ExploreResult<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ExploreError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -486,10 +486,10 @@ impl SimApp {
     }
 
     /// Writes `app.json`.
-    pub fn save(&self, path: &Path) -> SimResult<()> {
+    pub fn save(&self, path: &Path) -> ExploreResult<()> {
         let mut text = self.to_json();
         text.push('\n');
-        std::fs::write(path, text).map_err(|source| SimError::Io {
+        std::fs::write(path, text).map_err(|source| ExploreError::Io {
             path: path.to_path_buf(),
             source,
         })
@@ -510,14 +510,14 @@ impl SimApp {
 
     /// Checks the model is consistent: unique screen ids, known activities, existing
     /// targets, a full-screen launch screen.
-    pub fn validate(&self, origin: &str) -> SimResult<()> {
-        let bad = |screen: &str, message: String| SimError::Invalid {
+    pub fn validate(&self, origin: &str) -> ExploreResult<()> {
+        let bad = |screen: &str, message: String| ExploreError::InvalidApp {
             origin: origin.to_string(),
             screen: screen.to_string(),
             message,
         };
         if self.package.is_empty() || !self.package.contains('.') {
-            return Err(SimError::Format {
+            return Err(ExploreError::App {
                 origin: origin.to_string(),
                 message: format!(
                     "field `package`: {:?} is not an Android package name",
@@ -543,7 +543,7 @@ impl SimApp {
         }
         match self.screen(&self.launch) {
             None => {
-                return Err(SimError::Format {
+                return Err(ExploreError::App {
                     origin: origin.to_string(),
                     message: format!("field `launch`: no screen has id {:?}", self.launch),
                 });
@@ -554,7 +554,7 @@ impl SimApp {
             Some(_) => {}
         }
         if !(0.0..=1.0).contains(&self.crash_rate) {
-            return Err(SimError::Format {
+            return Err(ExploreError::App {
                 origin: origin.to_string(),
                 message: format!("field `crash_rate`: {} is not in [0, 1]", self.crash_rate),
             });

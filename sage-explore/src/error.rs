@@ -1,14 +1,16 @@
-//! Errors of exploration runs: devices that stay broken, checkpoints that cannot be
-//! written or read back.
+//! The crate's one error type: simulated apps that cannot be loaded or changed, devices
+//! that stay broken, run files that cannot be written or read back.
 
 use std::path::PathBuf;
 
 use crate::device::DeviceError;
 
-/// Everything that can end an exploration run early.
+/// Everything that can go wrong in this crate: loading, checking or changing a simulated
+/// app, and ending an exploration run early.
 ///
 /// Transient device trouble never reaches this type: the explorer retries and recovers.
-/// What does reach it says what failed and where (the step, the file, the field).
+/// What does reach it says what failed and where (the step, the file and line/column, the
+/// screen, the field, the position in a fault specification).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ExploreError {
@@ -43,6 +45,39 @@ pub enum ExploreError {
     /// A run setting is out of range (zero budget, unknown policy name).
     #[error("invalid exploration setting: {0}")]
     Setting(String),
+    /// A simulated app's `app.json` (or a drift log) is not valid JSON or has a bad
+    /// field.
+    #[error("{origin}: {message}")]
+    App {
+        /// The file (or `<memory>`) the text came from.
+        origin: String,
+        /// What was wrong, with the line/column or the screen and field.
+        message: String,
+    },
+    /// A simulated app is well-formed JSON but inconsistent (a target screen that does
+    /// not exist, a duplicated screen id, an unknown activity).
+    #[error("{origin}: screen {screen:?}: {message}")]
+    InvalidApp {
+        /// The file (or `<memory>`).
+        origin: String,
+        /// The screen the problem is on.
+        screen: String,
+        /// What was wrong.
+        message: String,
+    },
+    /// A `KIND=RATE[,KIND=RATE...]` fault specification is malformed.
+    #[error("fault specification {spec:?}, at character {position}: {message}")]
+    FaultSpec {
+        /// The whole specification as given.
+        spec: String,
+        /// 1-based character position of the bad item.
+        position: usize,
+        /// What was wrong and what is accepted.
+        message: String,
+    },
+    /// A generator or drift parameter is out of range.
+    #[error("{0}")]
+    Parameter(String),
 }
 
 /// `Result` with [`ExploreError`].
