@@ -2,10 +2,7 @@
 //! The client against a loopback HTTP server that plays a model: canned, malformed,
 //! slow and never-answering. Only 127.0.0.1 is contacted; timeouts are short.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{TcpListener, TcpStream};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
@@ -17,126 +14,9 @@ use super::client::{
 use super::prompts::Template;
 use super::seams::{VlmAgent, VlmAnnotator, VlmJudge, VlmRephraser, VlmTeacher};
 
-/// How the fake model answers one request.
-#[derive(Clone, Debug)]
-enum Play {
-    /// A chat completion whose content is this text.
-    Answer(String),
-    /// HTTP 200 with a body that is not a chat completion.
-    Garbage(&'static str),
-    /// An HTTP status with a body.
-    Status(u16, &'static str),
-    /// Wait, then answer.
-    Slow(Duration, String),
-    /// Read the request and never answer (the connection stays open).
-    Never,
-}
-
-/// A loopback HTTP/1.1 server: answers request N with `script[N]` (the last entry
-/// repeats), records the bodies it received.
-struct FakeModel {
-    url: String,
-    hits: Arc<AtomicUsize>,
-    bodies: Arc<Mutex<Vec<Value>>>,
-    auth: Arc<Mutex<Vec<String>>>,
-}
-
-fn read_request(s: &mut TcpStream) -> Option<(Vec<String>, Vec<u8>)> {
-    let mut r = BufReader::new(s.try_clone().ok()?);
-    let mut headers = Vec::new();
-    loop {
-        let mut line = String::new();
-        if r.read_line(&mut line).ok()? == 0 {
-            return None;
-        }
-        let line = line.trim_end().to_string();
-        if line.is_empty() {
-            break;
-        }
-        headers.push(line);
-    }
-    let len = headers
-        .iter()
-        .find_map(|h| {
-            let (k, v) = h.split_once(':')?;
-            k.eq_ignore_ascii_case("content-length")
-                .then(|| v.trim().parse::<usize>().ok())?
-        })
-        .unwrap_or(0);
-    let mut body = vec![0u8; len];
-    r.read_exact(&mut body).ok()?;
-    Some((headers, body))
-}
-
-fn respond(s: &mut TcpStream, status: u16, body: &str) {
-    let _ = write!(
-        s,
-        "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    );
-    let _ = s.flush();
-}
-
-fn completion(content: &str) -> String {
-    json!({"id": "x", "object": "chat.completion", "choices": [{"index": 0, "message": {"role": "assistant", "content": content}, "finish_reason": "stop"}]}).to_string()
-}
-
-impl FakeModel {
-    fn start(script: Vec<Play>) -> Self {
-        let l = TcpListener::bind("127.0.0.1:0").unwrap();
-        let url = format!("http://{}/v1", l.local_addr().unwrap());
-        let hits = Arc::new(AtomicUsize::new(0));
-        let bodies = Arc::new(Mutex::new(Vec::new()));
-        let auth = Arc::new(Mutex::new(Vec::new()));
-        let (h, b, a) = (Arc::clone(&hits), Arc::clone(&bodies), Arc::clone(&auth));
-        std::thread::spawn(move || {
-            let mut held = Vec::new();
-            for conn in l.incoming() {
-                let Ok(mut s) = conn else { continue };
-                let Some((headers, body)) = read_request(&mut s) else {
-                    continue;
-                };
-                let n = h.fetch_add(1, Ordering::SeqCst);
-                if let Ok(v) = serde_json::from_slice::<Value>(&body) {
-                    b.lock().unwrap().push(v);
-                }
-                if let Some(x) = headers
-                    .iter()
-                    .find(|x| x.to_ascii_lowercase().starts_with("authorization:"))
-                {
-                    a.lock().unwrap().push(x.clone());
-                }
-                let play = script
-                    .get(n)
-                    .or(script.last())
-                    .cloned()
-                    .unwrap_or(Play::Never);
-                match play {
-                    Play::Answer(c) => respond(&mut s, 200, &completion(&c)),
-                    Play::Garbage(g) => respond(&mut s, 200, g),
-                    Play::Status(code, body) => respond(&mut s, code, body),
-                    Play::Slow(d, c) => {
-                        std::thread::spawn(move || {
-                            std::thread::sleep(d);
-                            respond(&mut s, 200, &completion(&c));
-                        });
-                    }
-                    Play::Never => held.push(s),
-                }
-            }
-        });
-        FakeModel {
-            url,
-            hits,
-            bodies,
-            auth,
-        }
-    }
-
-    fn hits(&self) -> usize {
-        self.hits.load(Ordering::SeqCst)
-    }
-}
+#[path = "../../tests/support/fake_model.rs"]
+mod fake_model;
+use fake_model::{FakeModel, Play, walk};
 
 const KEY: &str = "sk-test-SECRET-0123456789";
 
@@ -216,19 +96,6 @@ fn cache_hit_makes_no_request_and_keeps_no_key() {
         let v: Value = serde_json::from_str(&text).unwrap();
         assert_eq!(v["format_version"], CACHE_FORMAT_VERSION);
     }
-}
-
-fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
 }
 
 #[test]

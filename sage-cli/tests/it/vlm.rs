@@ -3,60 +3,15 @@
 //! agent after one retry (recorded in `vlm_log.jsonl`), and a rerun is served from the
 //! cache without the server. Only 127.0.0.1 is contacted.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpListener;
 use std::path::Path;
 use std::process::Command;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+
+#[path = "../support/fake_model.rs"]
+mod fake_model;
+use fake_model::{FakeModel, Play, walk};
 
 const SAGE: &str = env!("CARGO_BIN_EXE_sage");
 const KEY: &str = "sk-cli-SECRET-777";
-
-/// Serves `answers` in turn (the last repeats) as chat completions; counts requests.
-fn fake_model(answers: Vec<String>) -> (String, Arc<AtomicUsize>) {
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    let url = format!("http://{}/v1", listener.local_addr().unwrap());
-    let hits = Arc::new(AtomicUsize::new(0));
-    let counter = Arc::clone(&hits);
-    std::thread::spawn(move || {
-        for conn in listener.incoming() {
-            let Ok(mut sock) = conn else { continue };
-            let mut reader = BufReader::new(sock.try_clone().unwrap());
-            let mut len = 0usize;
-            loop {
-                let mut line = String::new();
-                if reader.read_line(&mut line).unwrap_or(0) == 0 {
-                    break;
-                }
-                let line = line.trim_end();
-                if line.is_empty() {
-                    break;
-                }
-                if let Some((k, v)) = line.split_once(':') {
-                    if k.eq_ignore_ascii_case("content-length") {
-                        len = v.trim().parse().unwrap_or(0);
-                    }
-                }
-            }
-            let mut body = vec![0u8; len];
-            let _ = reader.read_exact(&mut body);
-            let n = counter.fetch_add(1, Ordering::SeqCst);
-            let content = answers
-                .get(n)
-                .or(answers.last())
-                .cloned()
-                .unwrap_or_default();
-            let reply = serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]}).to_string();
-            let _ = write!(
-                sock,
-                "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{reply}",
-                reply.len()
-            );
-        }
-    });
-    (url, hits)
-}
 
 /// A two-sample test set: one screen with a Settings button.
 fn test_set(dir: &Path) -> std::path::PathBuf {
@@ -119,19 +74,16 @@ fn eval_agent_vlm_uses_checks_falls_back_and_caches() {
     let test = test_set(&tmp.path().join("data"));
     let good = "Action: tap \"Settings\"\n<tool_call>\n{\"name\": \"mobile_use\", \"arguments\": {\"action\": \"click\", \"coordinate\": [300, 250]}}\n</tool_call>";
     // Sample 1: a good answer. Sample 2: prose twice -> the no-prior agent answers.
-    let (url, hits) = fake_model(vec![
-        good.into(),
-        "I would tap Help.".into(),
-        "Tap Help, I said.".into(),
+    let model = FakeModel::start(vec![
+        Play::Answer(good.into()),
+        Play::Answer("I would tap Help.".into()),
+        Play::Answer("Tap Help, I said.".into()),
     ]);
+    let url = model.url.clone();
     let out = tmp.path().join("run/preds.jsonl");
     let r = run(&url, &test, &out);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert_eq!(
-        hits.load(Ordering::SeqCst),
-        3,
-        "one request, then one plus a retry"
-    );
+    assert_eq!(model.hits(), 3, "one request, then one plus a retry");
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(stderr.contains("1 fell back to no-prior"), "{stderr}");
     let preds = std::fs::read_to_string(&out).unwrap();
@@ -157,7 +109,7 @@ fn eval_agent_vlm_uses_checks_falls_back_and_caches() {
     let r = run(&url, &test, &out2);
     assert!(r.status.success());
     assert_eq!(std::fs::read_to_string(&out2).unwrap(), preds);
-    assert_eq!(hits.load(Ordering::SeqCst), 3, "the rerun made no request");
+    assert_eq!(model.hits(), 3, "the rerun made no request");
     // The key is nowhere on disk or in the output.
     for text in [
         String::from_utf8_lossy(&r.stderr).into_owned(),
@@ -175,17 +127,4 @@ fn eval_agent_vlm_uses_checks_falls_back_and_caches() {
             e.display()
         );
     }
-}
-
-fn walk(d: &Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
 }
