@@ -661,26 +661,35 @@ fn text_ok(t: &[u8]) -> bool {
 /// carriage return at all (when not, no value needs the normalisation check).
 fn scan_chars(b: &[u8]) -> (bool, bool) {
     let mut any_ws = false;
-    // Blocks of 32 bytes tested branch-free for any control character (vectorised); the
-    // rare blocks with one (line breaks of pretty-printed dumps) are looked at bytewise.
+    // Blocks of 32 bytes tested branch-free for any control character or 0xEF, the
+    // first byte of U+FFFE / U+FFFF (vectorised); the rare blocks with one (line breaks
+    // of pretty-printed dumps, some CJK punctuation) are looked at bytewise.
     let blocks = b.chunks_exact(32);
     let rest = blocks.remainder();
-    for block in blocks.chain(std::iter::once(rest)) {
-        if block.iter().fold(0u8, |m, &c| m | u8::from(c < 0x20)) == 0 {
+    for (k, block) in blocks.chain(std::iter::once(rest)).enumerate() {
+        if block
+            .iter()
+            .fold(0u8, |m, &c| m | u8::from(c < 0x20 || c == 0xEF))
+            == 0
+        {
             continue;
         }
-        for &c in block {
+        for (off, &c) in block.iter().enumerate() {
             if c < 0x20 {
                 if !matches!(c, b'\t' | b'\n' | b'\r') {
                     return (true, true);
                 }
                 any_ws = true;
+            } else if c == 0xEF {
+                // EF BF BE / EF BF BF, looked up in the whole text (it may cross blocks).
+                let at = k * 32 + off;
+                if b.get(at + 1) == Some(&0xBF) && matches!(b.get(at + 2), Some(0xBE | 0xBF)) {
+                    return (true, any_ws);
+                }
             }
         }
     }
-    let bad =
-        memmem::find_iter(b, b"\xEF\xBF").any(|at| matches!(b.get(at + 2), Some(0xBE | 0xBF)));
-    (bad, any_ws)
+    (false, any_ws)
 }
 
 /// Whether `v` is `[l,t][r,b]` with plain decimal integers of at most 9 digits (so
@@ -805,6 +814,23 @@ mod tests {
         ];
         for c in cases {
             assert_eq!(fast(c), full(c), "{}", String::from_utf8_lossy(c));
+        }
+    }
+
+    /// U+FFFE / U+FFFF (and the allowed U+FFFD next to them) at every offset around the
+    /// scanner's 32-byte blocks: the three bytes may be split between two blocks.
+    #[test]
+    fn noncharacters_are_found_across_block_edges() {
+        for ch in ['\u{FFFE}', '\u{FFFF}', '\u{FFFD}', '\u{FF0C}'] {
+            for pad in 0..70 {
+                let doc = format!(
+                    "<hierarchy><node class=\"A\" text=\"{}{ch}\"/></hierarchy>",
+                    "x".repeat(pad)
+                );
+                let want = full(doc.as_bytes());
+                assert_eq!(want.is_ok(), matches!(ch, '\u{FFFD}' | '\u{FF0C}'), "{doc}");
+                assert_eq!(fast(doc.as_bytes()), want, "{doc}");
+            }
         }
     }
 
