@@ -122,25 +122,50 @@ fn bench_index(c: &mut Criterion) {
         index.insert_or_match(ScreenId(k as u32), s);
     }
     // Freeze the token order at 1e5 (the next automatic re-freeze is at 2e5, out of
-    // reach of the timed inserts), then generate new screens before timing.
+    // reach of the timed inserts).
     index.refreeze();
-    let fresh = sets(N, N + 30_000);
+    // Every timed call inserts a screen the index has never seen (made before the timed
+    // calls): a repeat would only match. The index grows as the bench runs, so
+    // this group runs briefly (a few thousand calls: the index stays near 1e5 screens,
+    // far from the re-freeze at 2e5). Criterion reports the mean, which also
+    // holds the rare calls that grow a shard of the token map; `sage graph bench-index`
+    // prints the percentiles.
     let mut next = 0usize;
     let mut g = c.benchmark_group("dedup_index");
-    g.throughput(Throughput::Elements(1));
+    g.throughput(Throughput::Elements(1))
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(1));
     g.bench_function("insert_or_match_300_paths_into_1e5", |b| {
         b.iter_custom(|iters| {
+            // Made on another thread, so that freeing the variants' parse trees does not
+            // leave this thread's allocator with work the timed calls would pay for.
+            let from = next;
+            let batch: Vec<ControlPathSet> = std::thread::scope(|sc| {
+                sc.spawn(|| {
+                    (from..from + iters as usize)
+                        .map(|k| src.screen((N + k) as u64).control_paths())
+                        .collect()
+                })
+                .join()
+                .expect("variant generation")
+            });
             let mut total = Duration::ZERO;
-            for _ in 0..iters {
-                let s = &fresh[next % fresh.len()];
-                next += 1;
+            for s in &batch {
                 let t = Instant::now();
                 black_box(index.insert_or_match(ScreenId((N + next) as u32), s));
                 total += t.elapsed();
+                next += 1;
             }
             total
         });
     });
+    g.finish();
+    eprintln!(
+        "dedup_index: {} screens indexed after the insert bench",
+        index.len()
+    );
+    let mut g = c.benchmark_group("dedup_index");
     // Query only (a recapture of an indexed screen: found, nothing inserted).
     let known = sets(N / 2, N / 2 + 1000);
     g.bench_function("match_known_300_paths_in_1e5", |b| {
