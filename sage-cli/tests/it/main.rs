@@ -1,9 +1,11 @@
 //! Integration tests of the `sage` binary: the ADB device against a loopback adb server
-//! (`adb`), the demo (`demo`), hostile input (`hostile_input`) and the model-backed seams
-//! against a loopback OpenAI-compatible server (`vlm`). One test binary for the crate; the
-//! fixtures they share are under `tests/data`.
+//! (`adb`), the demo (`demo`), `sage graph dedup` (`graph_dedup`), hostile input
+//! (`hostile_input`) and the model-backed seams against a loopback OpenAI-compatible
+//! server (`vlm`). One test binary for the crate; the fixtures they share are under
+//! `tests/data`.
 
 mod adb;
 mod demo;
+mod graph_dedup;
 mod hostile_input;
 mod vlm;
