@@ -3,13 +3,14 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::Args;
 use rayon::prelude::*;
 use sage_perturb::{
-    DriftOperator, PerturbConfig, PerturbError, PerturbedPrior, Perturber, Weights,
+    DriftOperator, PerturbConfig, PerturbError, PerturbedPrior, Perturber, Rephraser, Weights,
 };
 use serde_json::json;
 
@@ -29,7 +30,8 @@ prior, are reported and skipped). Every random choice comes from ChaCha8 seeded 
 (--seed, prior id, k): the output does not depend on the number of threads.",
     after_help = "Examples:\n  sage perturb priors.jsonl --graph graph.json --seed 7 --out perturbed.jsonl\n  \
 sage perturb priors.jsonl --graph graph.json --seed 7 --weights 2,1,1,1,1,1 --out train.jsonl\n  \
-sage perturb priors.jsonl --graph graph.json --seed 7 --all --out test.jsonl"
+sage perturb priors.jsonl --graph graph.json --seed 7 --all --out test.jsonl\n  \
+sage perturb priors.jsonl --graph graph.json --seed 7 --rephraser vlm --vlm-url http://localhost:8000/v1 --vlm-model qwen2.5-vl --out perturbed.jsonl"
 )]
 pub struct PerturbArgs {
     /// The priors file (priors.jsonl) built from GRAPH.
@@ -55,9 +57,49 @@ pub struct PerturbArgs {
     /// The format of GRAPH.
     #[arg(long, value_enum, default_value_t = GraphFormat::Graph)]
     format: GraphFormat,
+    /// Who rewords goals and step descriptions for T1: `rule` (the deterministic lexicon
+    /// rules) or `vlm` (a model through the --vlm-* flags; the rules answer whenever the
+    /// model cannot, and its answers are cached next to OUT, so a rerun gives the same
+    /// words; fallbacks are logged in vlm_log.jsonl there).
+    #[arg(long, value_enum, default_value_t = RephraserKind::Rule)]
+    rephraser: RephraserKind,
+    #[command(flatten)]
+    vlm: crate::vlm::VlmArgs,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The T1 rephrasers `sage perturb` can use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum RephraserKind {
+    /// The deterministic lexicon rules.
+    Rule,
+    /// A model, with the rules as fallback.
+    Vlm,
+}
+
+/// Every prior perturbed (all six operators with --all, else one mixture draw), in file
+/// order; per-item seeds make the parallel map independent of the thread count.
+fn perturb_each<R: Rephraser + Sync>(
+    perturber: &Perturber<'_, R>,
+    priors: &[sage_prior::Prior],
+    args: &PerturbArgs,
+    bar: &indicatif::ProgressBar,
+) -> Vec<Vec<Result<PerturbedPrior, PerturbError>>> {
+    let weights = args.weights.unwrap_or_default();
+    priors
+        .par_iter()
+        .map(|p| {
+            let r = if args.all {
+                perturber.apply_all(p, args.seed)
+            } else {
+                vec![perturber.sample(p, args.seed, &weights)]
+            };
+            bar.inc(1);
+            r
+        })
+        .collect()
 }
 
 fn parse_weights(s: &str) -> Result<Weights, String> {
@@ -74,23 +116,37 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
         hardness: args.hardness,
         ..PerturbConfig::default()
     };
-    let perturber = Perturber::new(&graph, &priors, config).context("invalid settings")?;
     let weights = args.weights.unwrap_or_default();
     let bar = progress(priors.len() as u64, "perturb");
     let perturb_started = Instant::now();
-    // Per-item seeds make the parallel map order-independent; collect keeps file order.
-    let results: Vec<Vec<Result<PerturbedPrior, PerturbError>>> = priors
-        .par_iter()
-        .map(|p| {
-            let r = if args.all {
-                perturber.apply_all(p, args.seed)
-            } else {
-                vec![perturber.sample(p, args.seed, &weights)]
-            };
-            bar.inc(1);
-            r
-        })
-        .collect();
+    let mut model: Option<Arc<crate::vlm::Vlm>> = None;
+    let results = match args.rephraser {
+        RephraserKind::Rule => {
+            let perturber = Perturber::new(&graph, &priors, config).context("invalid settings")?;
+            perturb_each(&perturber, &priors, &args, &bar)
+        }
+        RephraserKind::Vlm => {
+            let dir = args
+                .out
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or_else(|| std::path::Path::new("."));
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let vlm = Arc::new(args.vlm.build(dir).context("--rephraser vlm")?);
+            model = Some(Arc::clone(&vlm));
+            let rephraser = crate::vlm::VlmRephraser::new(vlm, args.vlm.vlm_prompts.as_deref())?;
+            let perturber = Perturber::with_parts(
+                &graph,
+                &priors,
+                config,
+                &sage_prior::XmlDescriber,
+                rephraser,
+            )
+            .context("invalid settings")?;
+            perturb_each(&perturber, &priors, &args, &bar)
+        }
+    };
     bar.finish_and_clear();
     let mut records = Vec::with_capacity(results.len() * if args.all { 6 } else { 1 });
     let mut skipped: BTreeMap<String, usize> = BTreeMap::new();
@@ -112,6 +168,18 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
     for r in &records {
         *per_op.entry(format!("t{}", r.k)).or_default() += 1;
     }
+    // What the model did, when there was one.
+    let model_summary = model.as_ref().map(|m| {
+        let (s, c) = (m.client.stats(), m.log.counts());
+        json!({
+            "requests": s.requests,
+            "cache_hits": s.cache_hits,
+            "http_retries": s.retries,
+            "answers": c.model,
+            "answers_after_retry": c.retried,
+            "fallbacks": c.fallbacks,
+        })
+    });
     if args.json {
         print_json(&json!({
             "priors": priors.len(),
@@ -122,6 +190,7 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
             "weights": weights.as_array(),
             "out": args.out.display().to_string(),
             "seconds": started.elapsed().as_secs_f64(),
+            "rephraser": model_summary,
         }))?;
     } else {
         let ops: Vec<String> = per_op.iter().map(|(k, n)| format!("{k}={n}")).collect();
@@ -138,6 +207,17 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
         if !skipped.is_empty() {
             let s: Vec<String> = skipped.iter().map(|(k, n)| format!("{k}={n}")).collect();
             eprintln!("not applicable (skipped): {}", s.join(" "));
+        }
+        if let Some(m) = &model_summary {
+            eprintln!(
+                "rephraser: {} model requests ({} from the cache, {} HTTP retries); {} answers used, {} after the corrective retry, {} fell back to the rules (see vlm_log.jsonl)",
+                m["requests"],
+                m["cache_hits"],
+                m["http_retries"],
+                m["answers"],
+                m["answers_after_retry"],
+                m["fallbacks"]
+            );
         }
     }
     Ok(Outcome::Ok)

@@ -22,4 +22,4 @@ mod tests;
 
 pub use args::{VlmArgs, offline_agent};
 pub use ask::Vlm;
-pub use seams::VlmJudge;
+pub use seams::{VlmJudge, VlmRephraser};

@@ -1,11 +1,14 @@
 //! Integration tests of the `sage` binary: the ADB device against a loopback adb server
 //! (`adb`), the demo (`demo`), `sage graph dedup` (`graph_dedup`), hostile input
 //! (`hostile_input`) and the model-backed seams against a loopback OpenAI-compatible
-//! server (`vlm`). One test binary for the crate; the fixtures they share are under
+//! server (`vlm`, `perturb_vlm`). One test binary for the crate; the fixtures they share are under
 //! `tests/data`.
 
 mod adb;
 mod demo;
+#[path = "../support/fake_model.rs"]
+mod fake_model;
 mod graph_dedup;
 mod hostile_input;
+mod perturb_vlm;
 mod vlm;

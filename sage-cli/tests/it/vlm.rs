@@ -6,9 +6,7 @@
 use std::path::Path;
 use std::process::Command;
 
-#[path = "../support/fake_model.rs"]
-mod fake_model;
-use fake_model::{FakeModel, Play, walk};
+use crate::fake_model::{FakeModel, Play, walk};
 
 const SAGE: &str = env!("CARGO_BIN_EXE_sage");
 const KEY: &str = "sk-cli-SECRET-777";

@@ -1,7 +1,7 @@
 //! A loopback HTTP/1.1 server that plays an OpenAI-compatible model (canned, malformed,
 //! slow and never-answering replies), shared by the client's unit tests
-//! (`src/vlm/tests.rs`) and the command-line tests (`tests/it/vlm.rs`), which include
-//! this file with `#[path]`. Only 127.0.0.1 is contacted.
+//! (`src/vlm/tests.rs`) and the command-line tests (`tests/it`, declared once in
+//! `tests/it/main.rs`), which include this file with `#[path]`. Only 127.0.0.1 is contacted.
 // Each includer uses only part of it.
 #![allow(dead_code)]
 
