@@ -313,21 +313,22 @@ fn parse_file(p: &Path) -> Result<(String, ControlPathSet), String> {
 fn parse_file_with(p: &Path, st: &mut ParseState) -> Result<(String, ControlPathSet), String> {
     use std::io::Read as _;
     let limit = sage_graph::ParseLimits::default().max_bytes as u64;
-    let Ok(file) = std::fs::File::open(p) else {
-        // The full reader explains what is wrong.
+    let file = std::fs::File::open(p);
+    let len = file
+        .as_ref()
+        .ok()
+        .and_then(|f| f.metadata().ok())
+        .map(|m| m.len());
+    let (Ok(file), Some(len)) = (file, len.filter(|l| *l <= limit)) else {
+        // Unreadable or over the size limit: the full reader explains which.
         let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
         return Ok((screen.package().to_string(), screen.control_paths()));
     };
     st.buf.clear();
-    // No size query first: the buffer keeps the capacity of the largest dump so far, so
-    // one read usually takes the whole file, and `take` stops one byte over the limit.
+    st.buf.reserve(len as usize + 1);
+    // `take` keeps a file that grows while being read within the limit.
     if let Err(e) = file.take(limit + 1).read_to_end(&mut st.buf) {
         return Err(format!("{}: {e}", p.display()));
-    }
-    if st.buf.len() as u64 > limit {
-        // Over the size limit: the full reader says so.
-        let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
-        return Ok((screen.package().to_string(), screen.control_paths()));
     }
     // The file's name is needed only for an error message; borrowed when it is UTF-8.
     let origin = p.to_str().map_or_else(

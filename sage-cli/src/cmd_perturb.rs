@@ -60,7 +60,8 @@ pub struct PerturbArgs {
     /// Who rewords goals and step descriptions for T1: `rule` (the deterministic lexicon
     /// rules) or `vlm` (a model through the --vlm-* flags; the rules answer whenever the
     /// model cannot, and its answers are cached next to OUT, so a rerun gives the same
-    /// words; fallbacks are logged in vlm_log.jsonl there).
+    /// words; fallbacks are logged in vlm_log.jsonl there). The --vlm-* flags are read
+    /// only with `vlm`.
     #[arg(long, value_enum, default_value_t = RephraserKind::Rule)]
     rephraser: RephraserKind,
     #[command(flatten)]
@@ -85,16 +86,16 @@ fn perturb_each<R: Rephraser + Sync>(
     perturber: &Perturber<'_, R>,
     priors: &[sage_prior::Prior],
     args: &PerturbArgs,
+    weights: &Weights,
     bar: &indicatif::ProgressBar,
 ) -> Vec<Vec<Result<PerturbedPrior, PerturbError>>> {
-    let weights = args.weights.unwrap_or_default();
     priors
         .par_iter()
         .map(|p| {
             let r = if args.all {
                 perturber.apply_all(p, args.seed)
             } else {
-                vec![perturber.sample(p, args.seed, &weights)]
+                vec![perturber.sample(p, args.seed, weights)]
             };
             bar.inc(1);
             r
@@ -117,14 +118,9 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
         ..PerturbConfig::default()
     };
     let weights = args.weights.unwrap_or_default();
-    let bar = progress(priors.len() as u64, "perturb");
-    let perturb_started = Instant::now();
-    let mut model: Option<Arc<crate::vlm::Vlm>> = None;
-    let results = match args.rephraser {
-        RephraserKind::Rule => {
-            let perturber = Perturber::new(&graph, &priors, config).context("invalid settings")?;
-            perturb_each(&perturber, &priors, &args, &bar)
-        }
+    // The model behind `--rephraser vlm`; its cache and run log go next to OUT.
+    let model = match args.rephraser {
+        RephraserKind::Rule => None,
         RephraserKind::Vlm => {
             let dir = args
                 .out
@@ -133,19 +129,26 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
                 .unwrap_or_else(|| std::path::Path::new("."));
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
-            let vlm = Arc::new(args.vlm.build(dir).context("--rephraser vlm")?);
-            model = Some(Arc::clone(&vlm));
-            let rephraser = crate::vlm::VlmRephraser::new(vlm, args.vlm.vlm_prompts.as_deref())?;
-            let perturber = Perturber::with_parts(
-                &graph,
-                &priors,
-                config,
-                &sage_prior::XmlDescriber,
-                rephraser,
-            )
-            .context("invalid settings")?;
-            perturb_each(&perturber, &priors, &args, &bar)
+            Some(Arc::new(args.vlm.build(dir).context("--rephraser vlm")?))
         }
+    };
+    let bar = progress(priors.len() as u64, "perturb");
+    let perturb_started = Instant::now();
+    let results = if let Some(vlm) = &model {
+        let rephraser =
+            crate::vlm::VlmRephraser::new(Arc::clone(vlm), args.vlm.vlm_prompts.as_deref())?;
+        let perturber = Perturber::with_parts(
+            &graph,
+            &priors,
+            config,
+            &sage_prior::XmlDescriber,
+            rephraser,
+        )
+        .context("invalid settings")?;
+        perturb_each(&perturber, &priors, &args, &weights, &bar)
+    } else {
+        let perturber = Perturber::new(&graph, &priors, config).context("invalid settings")?;
+        perturb_each(&perturber, &priors, &args, &weights, &bar)
     };
     bar.finish_and_clear();
     let mut records = Vec::with_capacity(results.len() * if args.all { 6 } else { 1 });

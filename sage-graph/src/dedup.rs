@@ -230,6 +230,10 @@ struct TokenMap {
 /// Overflow slots allocated after the home slots of a [`TokenMap`].
 const OVERFLOW: usize = 64;
 
+/// Slots from home that a lookup prefetches (two cache lines' worth: almost every id
+/// sits within them, and the overflow area keeps them inside the array).
+const PREFETCH_SLOTS: usize = 6;
+
 /// The id stored in `slot` (0 when empty).
 #[inline]
 fn slot_key(slot: &[u32; 3]) -> u64 {
@@ -270,13 +274,13 @@ impl TokenMap {
         (slot_key(s) == key).then_some(s[2])
     }
 
-    /// The slot `key` is looked up at first, if the map has any.
+    /// The first [`PREFETCH_SLOTS`] slots a lookup of `key` reads, if the map has any.
     fn home_slots(&self, key: u64) -> Option<&[[u32; 3]]> {
         if self.homes == 0 {
             return None;
         }
         let home = Self::home(key, self.homes);
-        self.slots.get(home..home + 6)
+        self.slots.get(home..home + PREFETCH_SLOTS)
     }
 
     /// Inserts or overwrites.
@@ -293,20 +297,14 @@ impl TokenMap {
             self.grow();
         }
         let i = self.position(key);
-        let new = [key as u32, (key >> 32) as u32, val];
-        match self.slots.get(i) {
-            Some(s) if slot_key(s) == key => {
-                self.slots[i][2] = val;
-                return;
-            }
-            Some(_) => {}
-            None => {
-                self.slots.push(new);
-                self.len += 1;
-                return;
-            }
+        if let Some(s) = self.slots.get_mut(i)
+            && slot_key(s) == key
+        {
+            s[2] = val;
+            return;
         }
-        // Shift the larger ids up to the next empty slot (appending one if there is none).
+        // Shift the larger ids up to the next empty slot (appending one if there is none,
+        // also when `i` is the end of the array).
         let empty = if let Some(off) = self.slots[i..].iter().position(|s| slot_key(s) == 0) {
             i + off
         } else {
@@ -314,14 +312,13 @@ impl TokenMap {
             self.slots.len() - 1
         };
         self.slots.copy_within(i..empty, i + 1);
-        self.slots[i] = new;
+        self.slots[i] = [key as u32, (key >> 32) as u32, val];
         self.len += 1;
     }
 
     fn grow(&mut self) {
         let homes = (self.homes * 3 / 2).max(64);
-        let old = std::mem::replace(&mut self.slots, Vec::with_capacity(homes + OVERFLOW));
-        self.slots.resize(homes + OVERFLOW, [0; 3]);
+        let old = std::mem::replace(&mut self.slots, vec![[0; 3]; homes + OVERFLOW]);
         self.homes = homes;
         // The ids ascend, so each goes to its home or just after the one before.
         let mut next = 0usize;
@@ -394,7 +391,7 @@ impl ShardedMap {
     fn prefetch(&self, key: u64) {
         if let Some(s) = self.shards[(key & 0xff) as usize].home_slots(key) {
             prefetch(&s[0]);
-            prefetch(&s[5]);
+            prefetch(&s[PREFETCH_SLOTS - 1]);
         }
     }
     fn insert(&mut self, key: u64, val: u32) {
