@@ -23,6 +23,7 @@ use crate::error::{GraphError, Result};
 use crate::graph::{ScreenId, ScreenNode, UiGraph};
 use crate::path::ControlPathSet;
 use crate::screen::Screen;
+use crate::token_map::ShardedMap;
 
 /// Default structural threshold tau_xml, chosen from measurement on the real dumps (see
 /// docs/graph.md "Choosing tau_xml"): recaptures of one screen with changing content
@@ -203,208 +204,6 @@ impl VisualJudge for PerceptualHashJudge {
 // The structural index
 // ---------------------------------------------------------------------------------------
 
-/// An open-addressing map from control-path id to dense token number: 12 bytes a slot
-/// (id and token side by side, so a lookup usually reads one cache line), *ordered*
-/// linear probing from `id * capacity / 2^64` (the id is already a uniform 64-bit hash,
-/// and this home slot grows with the id), at most 85% full. Id 0 is kept aside so that
-/// 0 can mark empty slots.
-///
-/// Ordered (Amble and Knuth's ordered hash table): the stored ids ascend along the
-/// array. Since the home slot of an id never decreases as the id grows, an id sits at or
-/// after its home with only occupied slots between, and a search stops at the first
-/// empty slot *or larger id*: a missing id costs about as few probes as a present one
-/// (with plain linear probing it costs several times more at this load, and a quarter
-/// of the lookups of a new screen are missing ids). The array does not wrap around: the
-/// slots after the last home slot take the overflow, and the map grows if they run out.
-/// Growing is one sequential pass (the ids come out in order).
-#[derive(Clone, Debug, Default)]
-struct TokenMap {
-    /// `[id low half, id high half, token]`; id 0 = empty. `homes` home slots, then
-    /// overflow slots.
-    slots: Vec<[u32; 3]>,
-    homes: usize,
-    len: usize,
-    zero: Option<u32>,
-}
-
-/// Overflow slots allocated after the home slots of a [`TokenMap`].
-const OVERFLOW: usize = 64;
-
-/// Slots from home that a lookup prefetches (two cache lines' worth: almost every id
-/// sits within them, and the overflow area keeps them inside the array).
-const PREFETCH_SLOTS: usize = 6;
-
-/// The id stored in `slot` (0 when empty).
-#[inline]
-fn slot_key(slot: &[u32; 3]) -> u64 {
-    u64::from(slot[0]) | u64::from(slot[1]) << 32
-}
-
-impl TokenMap {
-    /// The home slot of `key`: `key * homes / 2^64` (uniform for uniform keys, any
-    /// `homes`, and never smaller for a larger key).
-    #[inline]
-    fn home(key: u64, homes: usize) -> usize {
-        ((u128::from(key) * homes as u128) >> 64) as usize
-    }
-
-    /// The slot holding `key`, or where it would go: the first slot at or after its home
-    /// that is empty or holds an id `>= key` (`slots.len()` when none).
-    #[inline]
-    fn position(&self, key: u64) -> usize {
-        let mut i = Self::home(key, self.homes);
-        while let Some(s) = self.slots.get(i) {
-            let k = slot_key(s);
-            if k == 0 || k >= key {
-                return i;
-            }
-            i += 1;
-        }
-        i
-    }
-
-    fn get(&self, key: u64) -> Option<u32> {
-        if key == 0 {
-            return self.zero;
-        }
-        if self.homes == 0 {
-            return None;
-        }
-        let s = self.slots.get(self.position(key))?;
-        (slot_key(s) == key).then_some(s[2])
-    }
-
-    /// The first [`PREFETCH_SLOTS`] slots a lookup of `key` reads, if the map has any.
-    fn home_slots(&self, key: u64) -> Option<&[[u32; 3]]> {
-        if self.homes == 0 {
-            return None;
-        }
-        let home = Self::home(key, self.homes);
-        self.slots.get(home..home + PREFETCH_SLOTS)
-    }
-
-    /// Inserts or overwrites.
-    fn insert(&mut self, key: u64, val: u32) {
-        if key == 0 {
-            if self.zero.is_none() {
-                self.len += 1;
-            }
-            self.zero = Some(val);
-            return;
-        }
-        // At most 85% full; grow by half, so the average load stays near 70%.
-        if (self.len + 1) * 100 > self.homes * 85 {
-            self.grow();
-        }
-        let i = self.position(key);
-        if let Some(s) = self.slots.get_mut(i)
-            && slot_key(s) == key
-        {
-            s[2] = val;
-            return;
-        }
-        // Shift the larger ids up to the next empty slot (appending one if there is none,
-        // also when `i` is the end of the array).
-        let empty = if let Some(off) = self.slots[i..].iter().position(|s| slot_key(s) == 0) {
-            i + off
-        } else {
-            self.slots.push([0; 3]);
-            self.slots.len() - 1
-        };
-        self.slots.copy_within(i..empty, i + 1);
-        self.slots[i] = [key as u32, (key >> 32) as u32, val];
-        self.len += 1;
-    }
-
-    fn grow(&mut self) {
-        let homes = (self.homes * 3 / 2).max(64);
-        let old = std::mem::replace(&mut self.slots, vec![[0; 3]; homes + OVERFLOW]);
-        self.homes = homes;
-        // The ids ascend, so each goes to its home or just after the one before.
-        let mut next = 0usize;
-        for s in old {
-            let k = slot_key(&s);
-            if k == 0 {
-                continue;
-            }
-            let i = Self::home(k, homes).max(next);
-            if i < self.slots.len() {
-                self.slots[i] = s;
-            } else {
-                self.slots.push(s);
-            }
-            next = i + 1;
-        }
-    }
-
-    /// Every (key, value).
-    fn iter(&self) -> impl Iterator<Item = (u64, u32)> + '_ {
-        self.zero.map(|v| (0, v)).into_iter().chain(
-            self.slots
-                .iter()
-                .filter(|s| slot_key(s) != 0)
-                .map(|s| (slot_key(s), s[2])),
-        )
-    }
-
-    fn bytes(&self) -> usize {
-        self.slots.capacity() * 12
-    }
-}
-
-/// A software prefetch of the cache line holding `x` (a hint: no load, no fault).
-#[inline]
-fn prefetch<T>(x: &T) {
-    #[cfg(all(
-        any(target_arch = "x86", target_arch = "x86_64"),
-        target_feature = "sse"
-    ))]
-    safe_arch::prefetch_t0(x);
-    #[cfg(not(all(
-        any(target_arch = "x86", target_arch = "x86_64"),
-        target_feature = "sse"
-    )))]
-    let _ = x;
-}
-
-/// [`TokenMap`] split into 256 shards by the low byte of the id, so that growing the map
-/// never holds two copies of all of it at once (peak memory stays near the live size).
-#[derive(Clone, Debug)]
-struct ShardedMap {
-    shards: Vec<TokenMap>,
-}
-
-impl Default for ShardedMap {
-    fn default() -> Self {
-        ShardedMap {
-            shards: vec![TokenMap::default(); 256],
-        }
-    }
-}
-
-impl ShardedMap {
-    fn get(&self, key: u64) -> Option<u32> {
-        self.shards[(key & 0xff) as usize].get(key)
-    }
-    /// Asks the CPU to fetch the home slot of `key` into cache, without waiting for it:
-    /// many such requests are in flight at once.
-    fn prefetch(&self, key: u64) {
-        if let Some(s) = self.shards[(key & 0xff) as usize].home_slots(key) {
-            prefetch(&s[0]);
-            prefetch(&s[PREFETCH_SLOTS - 1]);
-        }
-    }
-    fn insert(&mut self, key: u64, val: u32) {
-        self.shards[(key & 0xff) as usize].insert(key, val);
-    }
-    fn iter(&self) -> impl Iterator<Item = (u64, u32)> + '_ {
-        self.shards.iter().flat_map(TokenMap::iter)
-    }
-    fn bytes(&self) -> usize {
-        self.shards.iter().map(TokenMap::bytes).sum()
-    }
-}
-
 /// Ranks at or above this value are tokens of the frozen (frequency) order; below it are
 /// tokens first seen after the last freeze, in order of first appearance.
 const FROZEN_BASE: u32 = 1 << 31;
@@ -421,9 +220,18 @@ const LIST: u32 = 1 << 31;
 /// Lists longer than this are kept as runs of one set size each.
 const SMALL_LIST: usize = 48;
 
+/// Lists this short are kept inside the list value, without a heap allocation of their
+/// own (most tokens in two or more prefixes are in two or three).
+const INLINE: usize = 3;
+
 /// The (size, entry) postings of a token in two or more prefixes.
 #[derive(Clone, Debug)]
 enum PostingList {
+    /// The first `len` pairs, sorted by (size, entry).
+    Inline {
+        len: u8,
+        pairs: [(u32, u32); INLINE],
+    },
     /// Sorted by (size, entry); an insert moves the tail, which is short.
     Small(Vec<(u32, u32)>),
     /// Runs of one set size, by size ascending, each holding its entries in ascending
@@ -433,8 +241,50 @@ enum PostingList {
 }
 
 impl PostingList {
+    /// A list of sorted pairs.
+    fn of_sorted(list: Vec<(u32, u32)>) -> PostingList {
+        if list.len() <= INLINE {
+            let mut pairs = [(0, 0); INLINE];
+            pairs[..list.len()].copy_from_slice(&list);
+            PostingList::Inline {
+                len: list.len() as u8,
+                pairs,
+            }
+        } else if list.len() <= SMALL_LIST {
+            let mut list = list;
+            list.shrink_to_fit();
+            PostingList::Small(list)
+        } else {
+            PostingList::Runs(Self::runs_of(&list))
+        }
+    }
+
+    /// The sorted (size, entry) pairs, unless the list is kept as runs.
+    fn pairs(&self) -> Option<&[(u32, u32)]> {
+        match self {
+            PostingList::Inline { len, pairs } => Some(&pairs[..usize::from(*len)]),
+            PostingList::Small(list) => Some(list),
+            PostingList::Runs(_) => None,
+        }
+    }
+
     fn insert(&mut self, m: u32, e: u32) {
         match self {
+            PostingList::Inline { len, pairs } => {
+                let n = usize::from(*len);
+                let at = pairs[..n].partition_point(|x| *x <= (m, e));
+                if n < INLINE {
+                    pairs.copy_within(at..n, at + 1);
+                    pairs[at] = (m, e);
+                    *len += 1;
+                } else {
+                    let mut list = Vec::with_capacity(2 * INLINE);
+                    list.extend_from_slice(&pairs[..at]);
+                    list.push((m, e));
+                    list.extend_from_slice(&pairs[at..]);
+                    *self = PostingList::Small(list);
+                }
+            }
             PostingList::Small(list) => {
                 let at = list.partition_point(|x| *x <= (m, e));
                 list.insert(at, (m, e));
@@ -446,8 +296,15 @@ impl PostingList {
                 let at = runs.partition_point(|(size, _)| *size < m);
                 match runs.get_mut(at) {
                     Some((size, run)) if *size == m => {
-                        let pos = run.partition_point(|x| *x < e);
-                        run.insert(pos, e);
+                        // An insert posts the newest entry, larger than every entry in
+                        // the run: a push (a binary search over a run of thousands
+                        // waits on a cache miss at each step).
+                        if run.last().is_none_or(|last| *last < e) {
+                            run.push(e);
+                        } else {
+                            let pos = run.partition_point(|x| *x < e);
+                            run.insert(pos, e);
+                        }
                     }
                     _ => runs.insert(at, (m, vec![e])),
                 }
@@ -473,6 +330,7 @@ impl PostingList {
     /// Heap bytes, for reports.
     fn bytes(&self) -> usize {
         match self {
+            PostingList::Inline { .. } => 0,
             PostingList::Small(list) => list.capacity() * 8,
             PostingList::Runs(runs) => {
                 runs.capacity() * 32 + runs.iter().map(|(_, r)| r.capacity() * 4).sum::<usize>()
@@ -543,6 +401,8 @@ pub struct DedupIndex {
     /// Per-entry query stamp, to count each candidate once per query.
     stamp: Vec<u32>,
     query_no: u32,
+    /// Reused query buffers: the tokens of the query's paths and its known ranks.
+    scratch: (Vec<u32>, Vec<u32>),
 }
 
 impl DedupIndex {
@@ -565,6 +425,7 @@ impl DedupIndex {
             frozen_at: 0,
             stamp: Vec::new(),
             query_no: 0,
+            scratch: (Vec::new(), Vec::new()),
         }
     }
 
@@ -641,8 +502,8 @@ impl DedupIndex {
     /// paths (in no indexed set). Unknown paths are placed before every known one in the
     /// global order: they are in no indexed set, so their place cannot change which sets
     /// share a prefix path with the query, and putting them first shortens the probe.
-    fn ranks_of(&self, looked: &[u32]) -> (Vec<u32>, usize) {
-        let mut ranks: Vec<u32> = Vec::with_capacity(looked.len());
+    fn ranks_of(&self, looked: &[u32], ranks: &mut Vec<u32>) -> usize {
+        ranks.clear();
         for &t in looked {
             if t != NONE {
                 ranks.push(self.rank(t));
@@ -650,26 +511,32 @@ impl DedupIndex {
         }
         let unknown = looked.len() - ranks.len();
         ranks.sort_unstable();
-        (ranks, unknown)
+        unknown
     }
 
-    /// The token of every path of `paths` (NONE when unknown), in id order.
-    fn lookup(&self, paths: &ControlPathSet) -> Vec<u32> {
+    /// The token of every path of `paths` (NONE when unknown), in id order, into `out`.
+    fn lookup(&self, paths: &ControlPathSet, out: &mut Vec<u32>) {
         let ids = paths.ids();
+        let map = self.token_of.reader();
         // The map is far larger than the caches and every lookup misses: keep the home
         // slots of the next AHEAD ids on their way into cache while looking up one, so
         // that many misses overlap and the lines arrive just before they are read.
         for id in ids.iter().take(AHEAD) {
-            self.token_of.prefetch(id.0);
+            map.prefetch(id.0);
         }
-        let mut out = Vec::with_capacity(ids.len());
+        out.clear();
         for (k, id) in ids.iter().enumerate() {
             if let Some(next) = ids.get(k + AHEAD) {
-                self.token_of.prefetch(next.0);
+                map.prefetch(next.0);
             }
-            out.push(self.token_of.get(id.0).unwrap_or(NONE));
+            out.push(map.get_or_prefetch_gap(id.0).unwrap_or(NONE));
         }
-        out
+    }
+
+    /// The query buffers, taken out of the index for one query (so that a query
+    /// allocates nothing but what it keeps); hand them back with `scratch = ...`.
+    fn take_scratch(&mut self) -> (Vec<u32>, Vec<u32>) {
+        std::mem::take(&mut self.scratch)
     }
 
     /// The size of entry `slot` (`m` when it is the entry `e` being inserted).
@@ -694,7 +561,9 @@ impl DedupIndex {
             let slot_len = self.entries_len_of(slot, m, e);
             let k = self.lists.len();
             self.first_posting[tok as usize] = LIST | k as u32;
-            self.lists.push(PostingList::Small(vec![(slot_len, slot)]));
+            let mut pairs = [(0, 0); INLINE];
+            pairs[0] = (slot_len, slot);
+            self.lists.push(PostingList::Inline { len: 1, pairs });
             &mut self.lists[k]
         };
         list.insert(m, e);
@@ -706,9 +575,12 @@ impl DedupIndex {
     /// # Complexity
     /// See [`DedupIndex`].
     pub fn candidates(&mut self, paths: &ControlPathSet) -> Vec<Candidate> {
-        let looked = self.lookup(paths);
-        let (q, unknown) = self.ranks_of(&looked);
-        self.candidates_of(looked.len(), &q, unknown)
+        let (mut looked, mut q) = self.take_scratch();
+        self.lookup(paths, &mut looked);
+        let unknown = self.ranks_of(&looked, &mut q);
+        let out = self.candidates_of(looked.len(), &q, unknown);
+        self.scratch = (looked, q);
+        out
     }
 
     /// The candidates of a query of `n` paths whose known paths have the ascending ranks
@@ -778,20 +650,23 @@ impl DedupIndex {
                 }
                 continue;
             }
-            match &self.lists[(first & !LIST) as usize] {
-                PostingList::Small(list) => {
-                    let start = list.partition_point(|(m, _)| *m < lo);
-                    for &(m, e) in &list[start..] {
-                        if m > hi {
-                            break;
-                        }
-                        let s = &mut self.stamp[e as usize];
-                        if *s != self.query_no {
-                            *s = self.query_no;
-                            cands.push(e);
-                        }
+            let list = &self.lists[(first & !LIST) as usize];
+            if let Some(pairs) = list.pairs() {
+                let start = pairs.partition_point(|(m, _)| *m < lo);
+                for &(m, e) in &pairs[start..] {
+                    if m > hi {
+                        break;
+                    }
+                    let s = &mut self.stamp[e as usize];
+                    if *s != self.query_no {
+                        *s = self.query_no;
+                        cands.push(e);
                     }
                 }
+                continue;
+            }
+            match list {
+                PostingList::Inline { .. } | PostingList::Small(_) => {}
                 PostingList::Runs(runs) => {
                     let start = runs.partition_point(|(m, _)| *m < lo);
                     for (m, run) in &runs[start..] {
@@ -835,9 +710,11 @@ impl DedupIndex {
     /// # Complexity
     /// O(|x| log |x|) plus the amortised re-freeze (see [`DedupIndex`]).
     pub fn insert(&mut self, id: ScreenId, paths: &ControlPathSet) {
-        let looked = self.lookup(paths);
-        let (q, _) = self.ranks_of(&looked);
+        let (mut looked, mut q) = self.take_scratch();
+        self.lookup(paths, &mut looked);
+        self.ranks_of(&looked, &mut q);
         self.insert_looked(id, paths, &looked, &q);
+        self.scratch = (looked, q);
     }
 
     /// Inserts `paths` (tokens `looked`, NONE when new; ranks of the known ones `q`,
@@ -886,8 +763,9 @@ impl DedupIndex {
         new_id: ScreenId,
         paths: &ControlPathSet,
     ) -> Option<Candidate> {
-        let looked = self.lookup(paths);
-        let (q, unknown) = self.ranks_of(&looked);
+        let (mut looked, mut q) = self.take_scratch();
+        self.lookup(paths, &mut looked);
+        let unknown = self.ranks_of(&looked, &mut q);
         let best = self
             .candidates_of(looked.len(), &q, unknown)
             .into_iter()
@@ -895,6 +773,7 @@ impl DedupIndex {
         if best.is_none() {
             self.insert_looked(new_id, paths, &looked, &q);
         }
+        self.scratch = (looked, q);
         best
     }
 
@@ -925,12 +804,8 @@ impl DedupIndex {
         for (pos, (_, _, t)) in order.iter().enumerate() {
             new_tok[*t as usize] = pos as u32;
         }
-        for (_, k, _) in &order {
-            if let Some(t) = self.token_of.get(*k) {
-                self.token_of.insert(*k, new_tok[t as usize]);
-            }
-        }
         drop(order);
+        self.token_of.remap_values(|t| new_tok[t as usize]);
         // Map every entry's ranks through old token -> new token -> new rank.
         let old_frozen = self.frozen;
         let old_rank_to_tok = |r: u32| {
@@ -973,12 +848,7 @@ impl DedupIndex {
             .into_iter()
             .map(|mut list| {
                 list.sort_unstable();
-                if list.len() > SMALL_LIST {
-                    PostingList::Runs(PostingList::runs_of(&list))
-                } else {
-                    list.shrink_to_fit();
-                    PostingList::Small(list)
-                }
+                PostingList::of_sorted(list)
             })
             .collect();
         self.frozen_at = self.entries.len();
@@ -1395,67 +1265,38 @@ mod tests {
         assert!(ix.best(&far).is_none());
     }
 
+    /// A posting list keeps its pairs sorted by (size, entry) through the change from
+    /// inline pairs to a vector and from a vector to runs of one size, whatever the
+    /// insertion order (new entries are usually, but not always, the largest).
     #[test]
-    fn token_map_finds_every_key_through_growth() {
-        let mut m = ShardedMap::default();
-        let keys: Vec<u64> = (0..50_000u64)
-            .map(|i| xxhash_rust::xxh3::xxh3_64(&i.to_le_bytes()))
-            .chain([0])
-            .collect();
-        for (i, k) in keys.iter().enumerate() {
-            m.insert(*k, i as u32);
-        }
-        for (i, k) in keys.iter().enumerate() {
-            assert_eq!(m.get(*k), Some(i as u32));
-        }
-        assert_eq!(m.get(12345), None);
-        assert_eq!(m.iter().count(), keys.len());
-    }
-
-    /// Ordered probing keeps the ids ascending along the array (the invariant every
-    /// early stop relies on) and every slot at or after its home.
-    fn assert_ordered(m: &TokenMap) {
-        let mut last = 0u64;
-        for (i, s) in m.slots.iter().enumerate() {
-            let k = slot_key(s);
-            if k != 0 {
-                assert!(k > last, "ids out of order at slot {i}");
-                assert!(
-                    TokenMap::home(k, m.homes) <= i,
-                    "id before its home at slot {i}"
-                );
-                last = k;
+    fn posting_lists_stay_sorted_through_every_form() {
+        let flatten = |l: &PostingList| -> Vec<(u32, u32)> {
+            match l {
+                PostingList::Runs(runs) => runs
+                    .iter()
+                    .flat_map(|(m, run)| run.iter().map(move |e| (*m, *e)))
+                    .collect(),
+                _ => l.pairs().unwrap_or(&[]).to_vec(),
             }
-        }
-    }
-
-    proptest! {
-        /// The ordered map agrees with a `HashMap` through inserts, overwrites and
-        /// growth, for uniform ids and for ids crowded into the last home slots (which
-        /// overflow past the end of the array, where it appends).
-        #[test]
-        fn token_map_agrees_with_a_hash_map(
-            ops in proptest::collection::vec((any::<u64>(), any::<u32>(), 0u8..4), 1..600),
-        ) {
-            let mut m = TokenMap::default();
-            let mut want = std::collections::HashMap::new();
-            for (raw, val, kind) in ops {
-                let key = match kind {
-                    0 => raw,
-                    1 => u64::MAX - (raw % 512), // crowded at the end: overflow
-                    2 => raw % 8,                 // crowded at the start, with id 0
-                    _ => want.keys().next().copied().unwrap_or(raw), // an overwrite
+        };
+        for order in 0..3u32 {
+            let mut l = PostingList::of_sorted(Vec::new());
+            let mut want = Vec::new();
+            for k in 0..(SMALL_LIST as u32 * 3) {
+                let e = match order {
+                    0 => k,                  // always the newest entry
+                    1 => 10_000 - k,         // always the oldest
+                    _ => (k * 7919) % 1_000, // scattered
                 };
-                m.insert(key, val);
-                want.insert(key, val);
-                prop_assert_eq!(m.get(key), Some(val));
+                let m = 200 + (k * 31) % 5;
+                l.insert(m, e);
+                want.push((m, e));
+                want.sort_unstable();
+                assert_eq!(flatten(&l), want, "order {order}, after {} inserts", k + 1);
+                let inline = usize::try_from(k).unwrap() < INLINE;
+                assert_eq!(matches!(l, PostingList::Inline { .. }), inline);
             }
-            assert_ordered(&m);
-            for (k, v) in &want {
-                prop_assert_eq!(m.get(*k), Some(*v));
-            }
-            prop_assert_eq!(m.get(u64::MAX - 600), want.get(&(u64::MAX - 600)).copied());
-            prop_assert_eq!(m.iter().count(), want.len());
+            assert!(matches!(l, PostingList::Runs(_)));
         }
     }
 

@@ -38,6 +38,7 @@ mod html;
 mod judge;
 mod path;
 mod screen;
+mod token_map;
 
 pub use action::{Action, Direction, Point, Target, label_of};
 pub use dedup::{
