@@ -1,13 +1,14 @@
 //! `sage dataset`: step-level training and test datasets.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use sage_eval::{
     CoordSystem, DatasetBuilder, DatasetConfig, DatasetStats, ExportFormat, PromptVariant, SplitBy,
-    TemplateTeacher, import_aitz, read_perturbed, write_dataset,
+    Teacher, TemplateTeacher, import_aitz, read_perturbed, write_dataset,
 };
 use sage_graph::UiGraph;
 
@@ -47,10 +48,17 @@ Writes into DIR:
   screens/, images/          the screens' XML and screenshots (relative paths)
   stats.json                 counts per split, condition, label and action
 
+The Thought of each training sample (its goal, history and UI grounding checks) is written \
+by the template teacher, or with --teacher vlm by a model (the template writes what the model \
+cannot). The decision (label and trusted steps) is never the teacher's: it is the operator's, \
+on Full-CoT's separate Decision: line.
+
 Examples:
   sage dataset build --perturbed perturbed.jsonl --graph out/graph.json --out ds
   sage dataset build --perturbed perturbed.jsonl --graph out/graph.json --out ds \\
-      --variant partcot --format swift --coords rel999 --test-fraction 0.3 --seed 7";
+      --variant partcot --format swift --coords rel999 --test-fraction 0.3 --seed 7
+  sage dataset build --perturbed perturbed.jsonl --graph out/graph.json --out ds \\
+      --teacher vlm --vlm-url http://localhost:8000/v1 --vlm-model qwen2.5-vl";
 
 const IMPORT_LONG: &str = "Convert public AitZ (Android-in-the-Zoo) episodes into the same \
 training and test sets as `sage dataset build` (condition none only: public episodes have no \
@@ -90,9 +98,35 @@ struct OutputArgs {
     /// coordinates are rescaled to match.
     #[arg(long, value_name = "N")]
     max_pixels: Option<u64>,
+    /// Who writes the Thought of training samples: `template` (from the known checks)
+    /// or `vlm` (a model through the --vlm-* flags; the template answers whenever the
+    /// model cannot). The model's answers are cached under DIR/.sage-cache/vlm, so a
+    /// rerun writes the same bytes; fallbacks are logged in DIR/vlm_log.jsonl. The
+    /// --vlm-* flags are read only with `vlm`.
+    #[arg(long, value_enum, default_value = "template")]
+    teacher: TeacherArg,
+    #[command(flatten)]
+    vlm: crate::vlm::VlmArgs,
     /// Print the statistics as JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The teachers `sage dataset` can use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TeacherArg {
+    /// Thoughts filled in from the known checks.
+    Template,
+    /// Thoughts written by a model, the template as fallback.
+    Vlm,
+}
+
+/// The model behind `--teacher vlm` (its cache and run log in the output folder).
+fn teacher_model(o: &OutputArgs) -> anyhow::Result<Option<Arc<crate::vlm::Vlm>>> {
+    Ok(match o.teacher {
+        TeacherArg::Template => None,
+        TeacherArg::Vlm => Some(Arc::new(o.vlm.build_in(&o.out, "--teacher vlm")?)),
+    })
 }
 
 #[derive(Debug, Args)]
@@ -208,6 +242,7 @@ fn graph_file(p: &Path) -> PathBuf {
 
 fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
     let cfg = config(&a.output, parse_weights(&a.weights)?);
+    let model = teacher_model(&a.output)?;
     let start = Instant::now();
     let records = read_perturbed(&a.perturbed)?;
     let mut graphs = Vec::new();
@@ -225,7 +260,7 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
         builder.add_graph(g, dir.clone());
     }
     builder.add_perturbed(records)?;
-    finish(builder, &a.output, start)
+    finish(builder, &a.output, model.as_ref(), start)
 }
 
 fn aitz_files(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
@@ -252,6 +287,7 @@ fn aitz_files(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
 
 fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     let cfg = config(&a.output, [1.0; 6]);
+    let model = teacher_model(&a.output)?;
     let start = Instant::now();
     let mut files = Vec::new();
     for p in &a.input {
@@ -265,16 +301,32 @@ fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     for f in &files {
         builder.add_episode(import_aitz(f)?);
     }
-    finish(builder, &a.output, start)
+    finish(builder, &a.output, model.as_ref(), start)
 }
 
-fn finish(builder: DatasetBuilder<'_>, o: &OutputArgs, start: Instant) -> anyhow::Result<Outcome> {
+fn finish(
+    builder: DatasetBuilder<'_>,
+    o: &OutputArgs,
+    model: Option<&Arc<crate::vlm::Vlm>>,
+    start: Instant,
+) -> anyhow::Result<Outcome> {
     let ds = builder.build()?;
-    let stats: DatasetStats = write_dataset(&ds, &o.out, &TemplateTeacher)
+    let teacher: Box<dyn Teacher> = match model {
+        Some(vlm) => Box::new(crate::vlm::VlmTeacher::new(
+            Arc::clone(vlm),
+            o.vlm.vlm_prompts.as_deref(),
+        )?),
+        None => Box::new(TemplateTeacher),
+    };
+    let stats: DatasetStats = write_dataset(&ds, &o.out, teacher.as_ref())
         .with_context(|| format!("writing the dataset into {}", o.out.display()))?;
     let secs = start.elapsed().as_secs_f64();
     if o.json {
-        print_json(&serde_json::to_value(&stats)?)?;
+        let mut v = serde_json::to_value(&stats)?;
+        if let (Some(obj), Some(m)) = (v.as_object_mut(), model) {
+            obj.insert("teacher".into(), m.summary());
+        }
+        print_json(&v)?;
     }
     let total = stats.train.samples + stats.test.samples;
     eprintln!(
@@ -289,5 +341,8 @@ fn finish(builder: DatasetBuilder<'_>, o: &OutputArgs, start: Instant) -> anyhow
         secs,
         total as f64 / secs.max(1e-9)
     );
+    if let Some(m) = model {
+        eprintln!("{}", m.summary_line("teacher", "the template"));
+    }
     Ok(Outcome::Ok)
 }

@@ -121,16 +121,9 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
     // The model behind `--rephraser vlm`; its cache and run log go next to OUT.
     let model = match args.rephraser {
         RephraserKind::Rule => None,
-        RephraserKind::Vlm => {
-            let dir = args
-                .out
-                .parent()
-                .filter(|d| !d.as_os_str().is_empty())
-                .unwrap_or_else(|| std::path::Path::new("."));
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-            Some(Arc::new(args.vlm.build(dir).context("--rephraser vlm")?))
-        }
+        RephraserKind::Vlm => Some(Arc::new(
+            args.vlm.build_next_to(&args.out, "--rephraser vlm")?,
+        )),
     };
     let bar = progress(priors.len() as u64, "perturb");
     let perturb_started = Instant::now();
@@ -172,17 +165,7 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
         *per_op.entry(format!("t{}", r.k)).or_default() += 1;
     }
     // What the model did, when there was one.
-    let model_summary = model.as_ref().map(|m| {
-        let (s, c) = (m.client.stats(), m.log.counts());
-        json!({
-            "requests": s.requests,
-            "cache_hits": s.cache_hits,
-            "http_retries": s.retries,
-            "answers": c.model,
-            "answers_after_retry": c.retried,
-            "fallbacks": c.fallbacks,
-        })
-    });
+    let model_summary = model.as_ref().map(|m| m.summary());
     if args.json {
         print_json(&json!({
             "priors": priors.len(),
@@ -211,16 +194,8 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
             let s: Vec<String> = skipped.iter().map(|(k, n)| format!("{k}={n}")).collect();
             eprintln!("not applicable (skipped): {}", s.join(" "));
         }
-        if let Some(m) = &model_summary {
-            eprintln!(
-                "rephraser: {} model requests ({} from the cache, {} HTTP retries); {} answers used, {} after the corrective retry, {} fell back to the rules (see vlm_log.jsonl)",
-                m["requests"],
-                m["cache_hits"],
-                m["http_retries"],
-                m["answers"],
-                m["answers_after_retry"],
-                m["fallbacks"]
-            );
+        if let Some(m) = &model {
+            eprintln!("{}", m.summary_line("rephraser", "the rules"));
         }
     }
     Ok(Outcome::Ok)

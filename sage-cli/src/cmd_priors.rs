@@ -66,7 +66,8 @@ Paths are bounded (--max-len steps), cycle-free, never pass through ads, other a
 screens, and never use Back/Home; each endpoint keeps its --per-endpoint shortest distinct paths. \
 The strategy is explained in docs/priors.md.",
     after_help = "Examples:\n  sage priors build graph.json --out priors.jsonl\n  \
-sage priors build graph.json --out priors.jsonl --max-len 5 --per-endpoint 2 --json"
+sage priors build graph.json --out priors.jsonl --max-len 5 --per-endpoint 2 --json\n  \
+sage priors build graph.json --out priors.jsonl --describer vlm --vlm-url http://localhost:8000/v1 --vlm-model qwen2.5-vl"
 )]
 pub struct BuildArgs {
     /// The graph file.
@@ -83,9 +84,28 @@ pub struct BuildArgs {
     /// The format of GRAPH.
     #[arg(long, value_enum, default_value_t = GraphFormat::Graph)]
     format: GraphFormat,
+    /// Who writes each prior's goal: `xml` (from the dump's texts, see docs/priors.md)
+    /// or `vlm` (a model through the --vlm-* flags, given the app, the steps and the
+    /// final screen's name; the xml describer answers whenever the model cannot). Step texts
+    /// always come from the dump. The model's answers are cached next to OUT, so a
+    /// rerun gives the same goals; fallbacks are logged in vlm_log.jsonl there. The
+    /// --vlm-* flags are read only with `vlm`.
+    #[arg(long, value_enum, default_value_t = DescriberKind::Xml)]
+    describer: DescriberKind,
+    #[command(flatten)]
+    vlm: crate::vlm::VlmArgs,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The describers `sage priors build` can use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum DescriberKind {
+    /// Goals from the dump's texts.
+    Xml,
+    /// Goals written by a model, the xml describer as fallback.
+    Vlm,
 }
 
 /// `sage priors retrieve`.
@@ -179,6 +199,12 @@ pub fn run(args: PriorsArgs) -> anyhow::Result<Outcome> {
 
 fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
     let started = Instant::now();
+    // The model behind `--describer vlm` (built first: a missing endpoint is an error
+    // before any work); its cache and run log go next to OUT.
+    let model = match a.describer {
+        DescriberKind::Xml => None,
+        DescriberKind::Vlm => Some(Arc::new(a.vlm.build_next_to(&a.out, "--describer vlm")?)),
+    };
     let graph = load_graph(&a.graph, a.format)?;
     let config = BuildConfig {
         enumerate: EnumerateConfig {
@@ -191,8 +217,17 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
             .file_name()
             .map_or_else(String::new, |f| f.to_string_lossy().into_owned()),
     };
-    let priors = build_priors(&graph, &XmlDescriber, &config)
-        .with_context(|| format!("cannot build priors from {}", a.graph.display()))?;
+    let priors = if let Some(vlm) = &model {
+        let describer = crate::vlm::VlmDescriber::new(
+            Arc::clone(vlm),
+            &graph.app,
+            a.vlm.vlm_prompts.as_deref(),
+        )?;
+        build_priors(&graph, &describer, &config)
+    } else {
+        build_priors(&graph, &XmlDescriber, &config)
+    }
+    .with_context(|| format!("cannot build priors from {}", a.graph.display()))?;
     sage_prior::write_priors(&a.out, &priors)?;
     let endpoints: std::collections::HashSet<_> = priors
         .iter()
@@ -210,6 +245,7 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
             "endpoints": endpoints.len(),
             "mean_steps": if priors.is_empty() { 0.0 } else { steps as f64 / priors.len() as f64 },
             "seconds": secs,
+            "describer": model.as_ref().map(|m| m.summary()),
         }))?;
     } else {
         eprintln!(
@@ -226,6 +262,9 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
             a.out.display(),
             secs
         );
+        if let Some(m) = &model {
+            eprintln!("{}", m.summary_line("describer", "the xml describer"));
+        }
     }
     if priors.is_empty() {
         eprintln!(

@@ -114,6 +114,26 @@ impl VlmArgs {
     }
 }
 
+impl VlmArgs {
+    /// The backend for a command that writes the file `out`: its cache and run log go
+    /// into `out`'s folder (created when missing), unless `--vlm-cache` says otherwise.
+    /// `flag` (such as `--teacher vlm`) names the choice in errors.
+    pub fn build_next_to(&self, out: &std::path::Path, flag: &str) -> anyhow::Result<Vlm> {
+        let dir = out
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or_else(|| std::path::Path::new("."));
+        self.build_in(dir, flag)
+    }
+
+    /// The backend for a command that writes into the folder `dir` (created when
+    /// missing): its cache and run log go there, unless `--vlm-cache` says otherwise.
+    pub fn build_in(&self, dir: &std::path::Path, flag: &str) -> anyhow::Result<Vlm> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        self.build(dir).context(flag.to_string())
+    }
+}
+
 /// `sage eval agent --agent vlm`: the model agent for the test set `test`
 /// (`DIR/test_samples.jsonl`). The response cache and the run log (`vlm_log.jsonl`) go
 /// next to the predictions file `out` unless `--vlm-cache` says otherwise; the no-prior

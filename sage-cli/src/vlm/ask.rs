@@ -129,6 +129,31 @@ impl Vlm {
         Vlm { client, log }
     }
 
+    /// What the model did so far, for a command's `--json` summary: `requests`,
+    /// `cache_hits`, `http_retries`, `answers` (valid at the first try),
+    /// `answers_after_retry` and `fallbacks`.
+    pub fn summary(&self) -> Value {
+        let (s, c) = (self.client.stats(), self.log.counts());
+        serde_json::json!({
+            "requests": s.requests,
+            "cache_hits": s.cache_hits,
+            "http_retries": s.retries,
+            "answers": c.model,
+            "answers_after_retry": c.retried,
+            "fallbacks": c.fallbacks,
+        })
+    }
+
+    /// [`Vlm::summary`] as one line for a command's text output: `role` names the seam
+    /// and `fallback` who answered when the model could not.
+    pub fn summary_line(&self, role: &str, fallback: &str) -> String {
+        let (s, c) = (self.client.stats(), self.log.counts());
+        format!(
+            "{role}: {} model requests ({} from the cache, {} HTTP retries); {} answers used, {} after the corrective retry, {} fell back to {fallback} (see vlm_log.jsonl)",
+            s.requests, s.cache_hits, s.retries, c.model, c.retried, c.fallbacks
+        )
+    }
+
     /// Asks `prompt` (already rendered into `text`) with `images`, and reads the JSON
     /// answer with `parse`. A bad answer (not JSON, a missing field, an out-of-range
     /// value: whatever `parse` rejects) is asked once more, with the reason; a second

@@ -8,8 +8,8 @@
 //! `SAGE_VLM_API_KEY` ([`VlmArgs`]); the key is wrapped in [`ApiKey`], which never
 //! prints.
 
-// Parts of the API (client counters, the annotator, describer, rephraser and
-// teacher seams) are exercised by the tests but not yet selectable from every command.
+// Parts of the API (the annotator seam, some client accessors) are exercised by the
+// tests but not yet selectable from a command.
 #![allow(dead_code)]
 
 mod args;
@@ -22,4 +22,4 @@ mod tests;
 
 pub use args::{VlmArgs, offline_agent};
 pub use ask::Vlm;
-pub use seams::{VlmJudge, VlmRephraser};
+pub use seams::{VlmDescriber, VlmJudge, VlmRephraser, VlmTeacher};

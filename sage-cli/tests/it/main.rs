@@ -1,7 +1,7 @@
 //! Integration tests of the `sage` binary: the ADB device against a loopback adb server
 //! (`adb`), the demo (`demo`), `sage graph dedup` (`graph_dedup`), hostile input
 //! (`hostile_input`) and the model-backed seams against a loopback OpenAI-compatible
-//! server (`vlm`, `perturb_vlm`). One test binary for the crate; the fixtures they share are under
+//! server (`vlm`, `perturb_vlm`, `seams_vlm`). One test binary for the crate; the fixtures they share are under
 //! `tests/data`.
 
 mod adb;
@@ -11,4 +11,5 @@ mod fake_model;
 mod graph_dedup;
 mod hostile_input;
 mod perturb_vlm;
+mod seams_vlm;
 mod vlm;

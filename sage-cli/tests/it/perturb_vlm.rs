@@ -9,7 +9,8 @@ use std::process::{Command, Output};
 
 use crate::fake_model::{FakeModel, Play};
 
-fn sage(args: &[&str]) -> Output {
+/// Runs `sage` with no model variables from the environment; asserts it succeeds.
+pub(crate) fn sage(args: &[&str]) -> Output {
     let o = Command::new(env!("CARGO_BIN_EXE_sage"))
         .args(args)
         .env_remove("SAGE_VLM_URL")
@@ -25,12 +26,12 @@ fn sage(args: &[&str]) -> Output {
     o
 }
 
-fn p(path: &Path) -> &str {
+pub(crate) fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
 /// Priors of a small simulated exploration, and their graph.
-fn priors(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
+pub(crate) fn priors(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let run = dir.join("run");
     sage(&[
         "explore",

@@ -1,0 +1,291 @@
+//! `sage priors build --describer vlm` and `sage dataset build --teacher vlm` end to end
+//! against a loopback HTTP server that plays a model: the model's words land where the
+//! seam puts them and nowhere else, a rerun is served from the cache with the same bytes,
+//! answers that break the seam's contract fall back to the deterministic default (the
+//! output is then that of the default), and the model needs an endpoint. Only 127.0.0.1
+//! is contacted.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::fake_model::{FakeModel, Play};
+use crate::perturb_vlm::{p, priors, sage};
+
+fn json_of(out: &std::process::Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).expect("--json prints one JSON object")
+}
+
+fn goals(priors: &Path) -> Vec<String> {
+    std::fs::read_to_string(priors)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["goal"].as_str().unwrap().to_string()
+        })
+        .collect()
+}
+
+fn build_priors(graph: &Path, url: &str, out: &Path) -> serde_json::Value {
+    json_of(&sage(&[
+        "priors",
+        "build",
+        p(graph),
+        "--out",
+        p(out),
+        "--describer",
+        "vlm",
+        "--vlm-url",
+        url,
+        "--vlm-model",
+        "test-vl",
+        "--vlm-timeout",
+        "5",
+        "--json",
+    ]))
+}
+
+#[test]
+fn describer_writes_goals_with_the_model_and_caches() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (xml_priors, graph) = priors(tmp.path());
+    let model = FakeModel::start(vec![Play::Answer(
+        r#"{"goal": "Reach the screen the model named"}"#.into(),
+    )]);
+    let out = tmp.path().join("vlm/priors.jsonl");
+    let summary = build_priors(&graph, &model.url, &out);
+    let d = &summary["describer"];
+    let n = summary["priors"].as_u64().unwrap();
+    assert!(n > 0, "{summary}");
+    // One question per path (each is asked once, then cached within the run).
+    assert!(model.hits() > 0);
+    assert_eq!(
+        d["requests"].as_u64(),
+        Some(model.hits() as u64 + d["cache_hits"].as_u64().unwrap()),
+        "{summary}"
+    );
+    assert_eq!(d["fallbacks"], 0, "{summary}");
+    assert!(
+        goals(&out)
+            .iter()
+            .all(|g| g == "Reach the screen the model named"),
+        "every goal is the model's"
+    );
+    // The steps are the dump's words, as with the xml describer: only the goals differ.
+    let strip = |path: &Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("goal");
+                v.as_object_mut().unwrap().remove("text");
+                v
+            })
+            .collect()
+    };
+    assert_eq!(strip(&out), strip(&xml_priors));
+    // A rerun is served from the cache: the same bytes, no request.
+    let asked = model.hits();
+    let out2 = tmp.path().join("vlm/priors2.jsonl");
+    build_priors(&graph, &model.url, &out2);
+    assert_eq!(model.hits(), asked, "the rerun made no request");
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&out2).unwrap());
+}
+
+#[test]
+fn describer_falls_back_to_the_dump_when_the_model_breaks_the_contract() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (xml_priors, graph) = priors(tmp.path());
+    // Longer than a goal may be: refused, retried once, then the xml describer answers.
+    let long = "very ".repeat(60);
+    let model = FakeModel::start(vec![Play::Answer(format!(r#"{{"goal": "{long}"}}"#))]);
+    let out = tmp.path().join("vlm/priors.jsonl");
+    let summary = build_priors(&graph, &model.url, &out);
+    let d = &summary["describer"];
+    let fallbacks = d["fallbacks"].as_u64().unwrap();
+    assert!(fallbacks > 0, "{summary}");
+    assert_eq!(d["answers"], 0, "{summary}");
+    assert_eq!(d["requests"].as_u64(), Some(2 * fallbacks), "{summary}");
+    // Every goal fell back, so the file is that of the xml describer, byte for byte.
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        std::fs::read(&xml_priors).unwrap()
+    );
+    let log = std::fs::read_to_string(tmp.path().join("vlm/vlm_log.jsonl")).unwrap();
+    assert_eq!(log.lines().count() as u64, fallbacks, "{log}");
+    assert!(
+        log.lines().all(|l| l.contains("\"seam\":\"describer\"")),
+        "{log}"
+    );
+}
+
+/// Perturbed priors of a small simulated exploration, and their graph.
+fn perturbed(dir: &Path) -> (PathBuf, PathBuf) {
+    let (priors, graph) = priors(dir);
+    let out = dir.join("perturbed.jsonl");
+    sage(&[
+        "perturb",
+        p(&priors),
+        "--graph",
+        p(&graph),
+        "--seed",
+        "2",
+        "--out",
+        p(&out),
+    ]);
+    (out, graph)
+}
+
+fn dataset(perturbed: &Path, graph: &Path, out: &Path, teacher: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "dataset",
+        "build",
+        "--perturbed",
+        p(perturbed),
+        "--graph",
+        p(graph),
+        "--out",
+        p(out),
+        "--seed",
+        "4",
+        "--json",
+    ];
+    args.extend_from_slice(teacher);
+    json_of(&sage(&args))
+}
+
+/// The assistant turns of a ShareGPT training file.
+fn answers(train: &Path) -> Vec<String> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(train).unwrap()).unwrap();
+    v.as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|s| s["messages"].as_array().unwrap().clone())
+        .filter(|m| m["role"] == "assistant")
+        .map(|m| m["content"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn teacher_writes_thoughts_with_the_model_and_falls_back_to_the_template() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (perturbed, graph) = perturbed(tmp.path());
+    let template = tmp.path().join("ds-template");
+    dataset(&perturbed, &graph, &template, &[]);
+    let thought = "The Settings entry is on screen and serves the goal.";
+    let model = FakeModel::start(vec![Play::Answer(format!(r#"{{"thought": "{thought}"}}"#))]);
+    let ds = tmp.path().join("ds-vlm");
+    let teacher = [
+        "--teacher",
+        "vlm",
+        "--vlm-url",
+        &model.url,
+        "--vlm-model",
+        "test-vl",
+    ];
+    let stats = dataset(&perturbed, &graph, &ds, &teacher);
+    let t = &stats["teacher"];
+    assert!(model.hits() > 0, "{stats}");
+    assert_eq!(t["fallbacks"], 0, "{stats}");
+    let with_model = answers(&ds.join("train.json"));
+    assert!(!with_model.is_empty());
+    // Full-CoT: every training answer has the model's thought and still the operator's
+    // decision line.
+    assert!(
+        with_model
+            .iter()
+            .all(|a| a.contains(thought) && a.contains("Decision:")),
+        "{:?}",
+        with_model.first()
+    );
+    // The teacher writes only thoughts: the samples and splits are the template run's.
+    for f in ["test_samples.jsonl", "dataset_info.json", "stats.json"] {
+        assert_eq!(
+            std::fs::read(ds.join(f)).unwrap(),
+            std::fs::read(template.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // A rerun is served from the cache: the same bytes, no request.
+    let asked = model.hits();
+    let again = tmp.path().join("ds-vlm2");
+    let cache = ds.join(".sage-cache/vlm");
+    let teacher2 = [
+        "--teacher",
+        "vlm",
+        "--vlm-url",
+        &model.url,
+        "--vlm-model",
+        "test-vl",
+        "--vlm-cache",
+        p(&cache),
+    ];
+    dataset(&perturbed, &graph, &again, &teacher2);
+    assert_eq!(model.hits(), asked, "the rerun made no request");
+    assert_eq!(
+        std::fs::read(ds.join("train.json")).unwrap(),
+        std::fs::read(again.join("train.json")).unwrap()
+    );
+    // A model that states the verdict breaks the teacher's contract: retried once, then
+    // the template writes the thought, so the file is the template's.
+    let verdict = FakeModel::start(vec![Play::Answer(
+        r#"{"thought": "The prior fits, so FOLLOW it."}"#.into(),
+    )]);
+    let fb = tmp.path().join("ds-fallback");
+    let teacher3 = [
+        "--teacher",
+        "vlm",
+        "--vlm-url",
+        &verdict.url,
+        "--vlm-model",
+        "test-vl",
+    ];
+    let stats = dataset(&perturbed, &graph, &fb, &teacher3);
+    let t = &stats["teacher"];
+    assert!(t["fallbacks"].as_u64().unwrap() > 0, "{stats}");
+    assert_eq!(t["answers"], 0, "{stats}");
+    assert_eq!(
+        std::fs::read(fb.join("train.json")).unwrap(),
+        std::fs::read(template.join("train.json")).unwrap()
+    );
+}
+
+#[test]
+fn describer_and_teacher_with_the_model_need_an_endpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    for args in [
+        vec![
+            "priors",
+            "build",
+            "g.json",
+            "--out",
+            "x.jsonl",
+            "--describer",
+            "vlm",
+        ],
+        vec![
+            "dataset",
+            "build",
+            "--perturbed",
+            "x.jsonl",
+            "--graph",
+            "g.json",
+            "--out",
+            "ds",
+            "--teacher",
+            "vlm",
+        ],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_sage"))
+            .args(&args)
+            .current_dir(tmp.path())
+            .env_remove("SAGE_VLM_URL")
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--vlm-url"), "{args:?}: {err}");
+    }
+}
