@@ -47,6 +47,7 @@ Examples:
   sage explore --app sim:gen:7 --policy dfs-greedy --steps 600 --seed 1 --out runs/dfs7
   sage explore --app sim:gen:7 --steps 600 --seed 1 --out runs/f7 --faults all=0.1 --checkpoint-every 50
   sage explore --resume runs/f7 --steps 1200
+  sage explore --app sim:gen:7 --screenshots --judge vlm --annotator vlm --vlm-url http://localhost:8000/v1 --vlm-model qwen2.5-vl --out runs/v7
   sage explore compare --apps 10 --steps 600
   sage explore faults --apps 5 --steps 600 --rate 0.1
   sage explore precision --apps 10 --steps 600 --judge xml,phash,layout";
@@ -123,6 +124,12 @@ struct RunArgs {
     /// cannot).
     #[arg(long, value_name = "NAME", value_parser = parse_judge, requires = "screenshots")]
     judge: Option<String>,
+    /// Who splits each screen into regions for the SAGE policy's budgets: `heuristic`
+    /// (default; rules on the XML) or `vlm` (a model through the --vlm-* flags groups the
+    /// interactive elements; the heuristic answers for every screen the model cannot
+    /// annotate). Recorded in the checkpoint, so --resume keeps it.
+    #[arg(long, value_enum)]
+    annotator: Option<AnnotatorKind>,
     #[command(flatten)]
     vlm: crate::vlm::VlmArgs,
     /// SAGE region budgets `nav,func,homog,distract` (default 40,30,2,0).
@@ -180,6 +187,15 @@ struct FaultsArgs {
     json: bool,
 }
 
+/// The region annotators `sage explore` can use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum AnnotatorKind {
+    /// Rules on the XML (sage_explore::HeuristicAnnotator).
+    Heuristic,
+    /// A model, with the heuristic as fallback.
+    Vlm,
+}
+
 fn parse_judge(s: &str) -> Result<String, String> {
     if s == "vlm" || sage_graph::JUDGE_NAMES.contains(&s) {
         Ok(s.to_string())
@@ -191,32 +207,55 @@ fn parse_judge(s: &str) -> Result<String, String> {
     }
 }
 
-/// The model behind `--judge vlm`, when the settings name that judge: one for the whole
-/// run (every device shares its response cache and its run log, both under `out`).
-fn judge_model(
+/// Whether the settings use the model's judge.
+fn uses_model_judge(settings: &SimRunSettings) -> bool {
+    settings.screenshots && settings.judge.as_deref() == Some("vlm")
+}
+
+/// Whether the settings use the model's annotator.
+fn uses_model_annotator(settings: &SimRunSettings) -> bool {
+    settings.annotator.as_deref() == Some("vlm")
+}
+
+/// The model behind `--judge vlm` and `--annotator vlm`, when the settings name either:
+/// one for the whole run (every device and both seams share its response cache and its
+/// run log, both under `out`).
+fn run_model(
     settings: &SimRunSettings,
     vlm: &crate::vlm::VlmArgs,
     out: &Path,
 ) -> anyhow::Result<Option<Arc<crate::vlm::Vlm>>> {
-    if !(settings.screenshots && settings.judge.as_deref() == Some("vlm")) {
-        return Ok(None);
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    Ok(Some(Arc::new(vlm.build(out).context("--judge vlm")?)))
+    let flag = match (uses_model_judge(settings), uses_model_annotator(settings)) {
+        (false, false) => return Ok(None),
+        (true, false) => "--judge vlm",
+        (false, true) => "--annotator vlm",
+        (true, true) => "--judge vlm / --annotator vlm",
+    };
+    Ok(Some(Arc::new(vlm.build_in(out, flag)?)))
 }
 
-/// The model's judge for screens of `package`, `None` without a model (the settings'
-/// judge then decides).
-fn model_judge(
+/// The model's judge and annotator for screens of `package`, where the settings use
+/// them (the settings' own otherwise).
+fn model_parts(
     model: Option<&Arc<crate::vlm::Vlm>>,
+    settings: &SimRunSettings,
     vlm: &crate::vlm::VlmArgs,
     package: &str,
-) -> anyhow::Result<Option<Box<dyn sage_graph::VisualJudge>>> {
+) -> anyhow::Result<sage_explore::RunParts> {
+    let mut parts = sage_explore::RunParts::default();
     let Some(model) = model else {
-        return Ok(None);
+        return Ok(parts);
     };
-    let judge = crate::vlm::VlmJudge::new(Arc::clone(model), package, vlm.vlm_prompts.as_deref())?;
-    Ok(Some(Box::new(judge)))
+    let prompts = vlm.vlm_prompts.as_deref();
+    if uses_model_judge(settings) {
+        let judge = crate::vlm::VlmJudge::new(Arc::clone(model), package, prompts)?;
+        parts.judge = Some(Box::new(judge));
+    }
+    if uses_model_annotator(settings) {
+        let annotator = crate::vlm::VlmAnnotator::new(Arc::clone(model), package, prompts)?;
+        parts.annotator = Some(Box::new(annotator));
+    }
+    Ok(parts)
 }
 
 fn parse_policy(s: &str) -> Result<Policy, String> {
@@ -371,6 +410,13 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         s.checkpoint_every = a.checkpoint_every;
         s.screenshots = a.screenshots;
         s.judge.clone_from(&a.judge);
+        s.annotator = a.annotator.map(|k| {
+            match k {
+                AnnotatorKind::Heuristic => "heuristic",
+                AnnotatorKind::Vlm => "vlm",
+            }
+            .to_string()
+        });
         if let Some(b) = a.budgets {
             s.budgets = b;
         }
@@ -394,9 +440,9 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         if cp.is_some() {
             bail!("--resume of a run on ADB devices is not supported; start a new run");
         }
-        let model = judge_model(&settings, &a.vlm, &out)?;
-        let judge = |package: &str| model_judge(model.as_ref(), &a.vlm, package);
-        return crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json, &judge);
+        let model = run_model(&settings, &a.vlm, &out)?;
+        let parts = |package: &str| model_parts(model.as_ref(), &settings, &a.vlm, package);
+        return crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json, &parts);
     }
     let app = match open_device(&app_spec, &devices)? {
         OpenedDevice::Sim(app) => app,
@@ -410,12 +456,12 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
     let bar = progress(settings.steps, settings.policy.name());
     bar.set_position(done_before);
     let mut tick = |ex: &sage_explore::Explorer| bar.set_position(ex.session().steps());
-    let model = judge_model(&settings, &a.vlm, &out)?;
-    let judge = model_judge(model.as_ref(), &a.vlm, &app.package)?;
-    let (_, report) = sage_explore::explore_sim_judged(
+    let model = run_model(&settings, &a.vlm, &out)?;
+    let parts = model_parts(model.as_ref(), &settings, &a.vlm, &app.package)?;
+    let (_, report) = sage_explore::explore_sim_with(
         app,
         &settings,
-        judge,
+        parts,
         Some(&out),
         cp.as_ref(),
         &cli,
@@ -433,7 +479,11 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
             .context("updating checkpoint.json")?;
     }
     if a.json {
-        print_json(&summary_json(&report, seconds))?;
+        let mut v = summary_json(&report, seconds);
+        if let Some(m) = &model {
+            v["model"] = m.summary();
+        }
+        print_json(&v)?;
     } else {
         eprintln!(
             "{}: {} steps, {} screens ({} of {} truth screens), {} transitions, {} activities, {} restarts, {} unexpected BACKs, dedup precision {:.3} recall {:.3}, {:.2}s -> {}",
@@ -451,6 +501,9 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
             seconds,
             out.display()
         );
+        if let Some(m) = &model {
+            eprintln!("{}", m.summary_line("model", "the defaults"));
+        }
     }
     Ok(Outcome::Ok)
 }

@@ -5,10 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use sage_explore::{
-    Device, Explorer, HeuristicAnnotator, RunConfig, SimRunSettings, files, save_run,
-};
-use sage_graph::{ScreenDeduper, VisualJudge};
+use sage_explore::{Device, Explorer, RunConfig, RunParts, SimRunSettings, files, save_run};
+use sage_graph::ScreenDeduper;
 use serde_json::{Value, json};
 
 use super::{AdbDevice, AdbOptions, AdbServer};
@@ -79,17 +77,16 @@ pub fn device_dir(out: &Path, serial: &str, several: bool) -> PathBuf {
     out.join(safe)
 }
 
-/// Makes the visual judge of a run on the app of this package, when the caller has one
-/// of its own (a model's); `None` takes the judge the settings name.
-pub type JudgeFactory<'a> =
-    dyn Fn(&str) -> anyhow::Result<Option<Box<dyn VisualJudge>>> + Sync + 'a;
+/// Makes the parts of a run on the app of this package that the caller has of its own
+/// (a model's judge and annotator); those left `None` are the ones the settings name.
+pub type PartsFactory<'a> = dyn Fn(&str) -> anyhow::Result<RunParts> + Sync + 'a;
 
 /// What a run reports to and asks of its caller.
 pub struct RunHooks<'a> {
     /// Called with the serial and the steps done after every step.
     pub progress: &'a (dyn Fn(&str, u64) + Sync),
-    /// The judge of each device's run.
-    pub judge: &'a JudgeFactory<'a>,
+    /// The judge and annotator of each device's run.
+    pub parts: &'a PartsFactory<'a>,
 }
 
 #[cfg(test)]
@@ -98,7 +95,7 @@ impl RunHooks<'_> {
     pub fn none() -> RunHooks<'static> {
         RunHooks {
             progress: &|_, _| {},
-            judge: &|_| Ok(None),
+            parts: &|_| Ok(RunParts::default()),
         }
     }
 }
@@ -127,14 +124,16 @@ pub fn explore_one(
     }
     let size = dev.screen_size();
     // The same dedup rule as a simulated run's, so that the two compare exactly.
-    let (config, judge) = settings.dedup_with((hooks.judge)(dev.app_package())?)?;
+    let parts = (hooks.parts)(dev.app_package())?;
+    let (config, judge) = settings.dedup_with(parts.judge)?;
+    let annotator = settings.annotator_with(parts.annotator)?;
     let mut ex = Explorer::new(
         settings.policy,
         settings.seed,
         dev.app_package(),
         rc,
         settings.budgets,
-        Box::new(HeuristicAnnotator),
+        annotator,
         ScreenDeduper::new(config, judge),
         size,
     )?;
@@ -252,7 +251,7 @@ pub fn explore_cli(
     settings: &SimRunSettings,
     out: &Path,
     json_out: bool,
-    judge: &JudgeFactory<'_>,
+    parts: &PartsFactory<'_>,
 ) -> anyhow::Result<crate::util::Outcome> {
     if apps.is_empty() {
         bail!("--device adb:SERIAL needs --app PKG[/ACTIVITY]");
@@ -280,7 +279,7 @@ pub fn explore_cli(
     };
     let hooks = RunHooks {
         progress: &tick,
-        judge,
+        parts,
     };
     let runs = explore_adb(devices, apps, settings, out, &cli, &hooks)?;
     bar.finish_and_clear();

@@ -64,11 +64,6 @@ fn parse_variant(s: &str) -> Result<PromptVariant, String> {
 }
 
 impl VlmArgs {
-    /// Whether an endpoint was given at all (flag or environment).
-    pub fn is_set(&self) -> bool {
-        self.url().is_some()
-    }
-
     /// A flag's value, else the environment variable's (ignored when empty).
     fn flag_or_env(flag: Option<&String>, var: &str) -> Option<String> {
         flag.cloned()

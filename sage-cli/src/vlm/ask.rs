@@ -52,6 +52,7 @@ pub struct RunLog {
 
 impl RunLog {
     /// A log kept in memory only.
+    #[cfg(test)]
     pub fn memory() -> Self {
         RunLog::default()
     }
@@ -73,6 +74,7 @@ impl RunLog {
     }
 
     /// The events so far.
+    #[cfg(test)]
     pub fn events(&self) -> Vec<Value> {
         self.inner
             .lock()

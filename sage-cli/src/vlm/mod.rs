@@ -8,10 +8,6 @@
 //! `SAGE_VLM_API_KEY` ([`VlmArgs`]); the key is wrapped in [`ApiKey`], which never
 //! prints.
 
-// Parts of the API (the annotator seam, some client accessors) are exercised by the
-// tests but not yet selectable from a command.
-#![allow(dead_code)]
-
 mod args;
 mod ask;
 mod client;
@@ -22,4 +18,4 @@ mod tests;
 
 pub use args::{VlmArgs, offline_agent};
 pub use ask::Vlm;
-pub use seams::{VlmDescriber, VlmJudge, VlmRephraser, VlmTeacher};
+pub use seams::{VlmAnnotator, VlmDescriber, VlmJudge, VlmRephraser, VlmTeacher};

@@ -446,10 +446,14 @@ fn an_exploration_with_the_model_judge_falls_back_to_the_layout_judge() {
     let dir = tempfile::tempdir().unwrap();
     let run = |judge: Option<Box<dyn sage_graph::VisualJudge>>, name: &str| {
         let out = dir.path().join(name);
-        let (_, report) = sage_explore::explore_sim_judged(
+        let parts = sage_explore::RunParts {
+            judge,
+            annotator: None,
+        };
+        let (_, report) = sage_explore::explore_sim_with(
             Arc::clone(&app),
             &settings,
-            judge,
+            parts,
             Some(&out),
             None,
             &json!(null),

@@ -289,3 +289,83 @@ fn describer_and_teacher_with_the_model_need_an_endpoint() {
         assert!(err.contains("--vlm-url"), "{args:?}: {err}");
     }
 }
+
+fn explore(out: &Path, model: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "explore",
+        "--app",
+        "sim:gen:1",
+        "--steps",
+        "150",
+        "--seed",
+        "1",
+        "--out",
+        p(out),
+        "--json",
+    ];
+    args.extend_from_slice(model);
+    json_of(&sage(&args))
+}
+
+#[test]
+fn annotator_with_the_model_steers_the_budgets_and_falls_back_to_the_heuristic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = |dir: &str| std::fs::read(tmp.path().join(dir).join("graph.json")).unwrap();
+    explore(&tmp.path().join("heuristic"), &[]);
+    // A model that is down: every screen keeps the heuristic regions, so the run is the
+    // heuristic run, byte for byte.
+    let down = FakeModel::start(vec![Play::Status(500, "{}")]);
+    let flags = |url: &str| -> Vec<String> {
+        [
+            "--annotator",
+            "vlm",
+            "--vlm-url",
+            url,
+            "--vlm-model",
+            "test-vl",
+            "--vlm-retries",
+            "0",
+        ]
+        .map(str::to_string)
+        .to_vec()
+    };
+    let f = flags(&down.url);
+    let f: Vec<&str> = f.iter().map(String::as_str).collect();
+    let s = explore(&tmp.path().join("down"), &f);
+    assert!(down.hits() > 0, "the model was never asked: {s}");
+    assert_eq!(s["model"]["answers"], 0, "{s}");
+    assert!(s["model"]["fallbacks"].as_u64().unwrap() > 0, "{s}");
+    assert!(
+        graph("down") == graph("heuristic"),
+        "the fallback is not the heuristic"
+    );
+    // A model that calls the first element of every screen a distraction (budget 0): the
+    // SAGE policy never taps those, so the run differs.
+    let ads = FakeModel::start(vec![Play::Answer(
+        r#"{"regions": [{"name": "distraction", "elements": [0]}]}"#.into(),
+    )]);
+    let f = flags(&ads.url);
+    let f: Vec<&str> = f.iter().map(String::as_str).collect();
+    let s = explore(&tmp.path().join("ads"), &f);
+    assert!(ads.hits() > 0);
+    assert_eq!(s["model"]["fallbacks"], 0, "{s}");
+    assert!(
+        graph("ads") != graph("heuristic"),
+        "the model's regions changed nothing"
+    );
+    // The choice is recorded: a resume keeps the model's annotator (and needs the model).
+    let o = Command::new(env!("CARGO_BIN_EXE_sage"))
+        .args([
+            "explore",
+            "--resume",
+            p(&tmp.path().join("ads")),
+            "--steps",
+            "200",
+        ])
+        .env_remove("SAGE_VLM_URL")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--vlm-url"), "{err}");
+}

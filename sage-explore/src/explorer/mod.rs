@@ -36,7 +36,7 @@ pub use session::{
     RecoveryMoves, RunConfig, RunStats, Session, SessionState,
 };
 pub use simrun::{
-    FALSE_MERGES_KEPT, Mark, SimRunReport, SimRunSettings, explore_sim, explore_sim_judged,
+    FALSE_MERGES_KEPT, Mark, RunParts, SimRunReport, SimRunSettings, explore_sim, explore_sim_with,
     recorded_settings,
 };
 

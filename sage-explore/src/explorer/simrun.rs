@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::Checkpoint;
 use super::metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 use super::output::{files, save_run};
-use super::region::HeuristicAnnotator;
+use super::region::{HeuristicAnnotator, RegionAnnotator};
 use super::sage::Budgets;
 use super::session::RunConfig;
 use super::{Explorer, Policy};
@@ -52,6 +52,31 @@ pub struct SimRunSettings {
     /// is the default, `layout` (`sage_graph::LayoutJudge`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub judge: Option<String>,
+    /// The region annotator of the SAGE policy, by name: `None` or `heuristic` is
+    /// [`HeuristicAnnotator`]; `vlm` (a model's, which the binary builds) must be given
+    /// to the run (see [`SimRunSettings::annotator_with`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub annotator: Option<String>,
+}
+
+/// What a caller supplies to a run beyond its settings: a model's visual judge and
+/// region annotator, which this crate cannot build. `None` takes the one the settings
+/// name.
+#[derive(Default)]
+pub struct RunParts {
+    /// The visual judge (used with screenshots).
+    pub judge: Option<Box<dyn VisualJudge>>,
+    /// The region annotator.
+    pub annotator: Option<Box<dyn RegionAnnotator>>,
+}
+
+impl std::fmt::Debug for RunParts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunParts")
+            .field("judge", &self.judge.as_ref().map(|j| j.name().to_string()))
+            .field("annotator", &self.annotator.is_some())
+            .finish()
+    }
 }
 
 fn default_tau() -> f64 {
@@ -74,6 +99,7 @@ impl SimRunSettings {
             tau_xml: default_tau(),
             droidbot_random: false,
             judge: None,
+            annotator: None,
         }
     }
 }
@@ -187,6 +213,31 @@ impl SimRunSettings {
     }
 }
 
+impl SimRunSettings {
+    /// The region annotator of a run with these settings: the one `given` by the caller
+    /// (a model's), else the one `annotator` names ([`HeuristicAnnotator`] when `None`).
+    /// Simulated and adb runs both take it from here.
+    ///
+    /// # Errors
+    /// [`ExploreError::Setting`] when `annotator` is `vlm` and none is given, or names
+    /// no annotator.
+    pub fn annotator_with(
+        &self,
+        given: Option<Box<dyn RegionAnnotator>>,
+    ) -> ExploreResult<Box<dyn RegionAnnotator>> {
+        match (self.annotator.as_deref(), given) {
+            (_, Some(a)) => Ok(a),
+            (None | Some("heuristic"), None) => Ok(Box::new(HeuristicAnnotator)),
+            (Some("vlm"), None) => Err(ExploreError::Setting(
+                "field `annotator`: the vlm annotator needs a model endpoint (sage explore --vlm-url URL --vlm-model NAME)".into(),
+            )),
+            (Some(name), None) => Err(ExploreError::Setting(format!(
+                "field `annotator`: unknown region annotator {name:?} (known: heuristic, vlm)"
+            ))),
+        }
+    }
+}
+
 /// The settings recorded in the checkpoint of a simulated run.
 pub fn recorded_settings(cp: &Checkpoint) -> ExploreResult<SimRunSettings> {
     let extra: SimExtra = serde_json::from_value(cp.extra.get("sim").cloned().unwrap_or_default())
@@ -213,25 +264,35 @@ pub fn explore_sim(
     cli: &serde_json::Value,
     progress: &mut dyn FnMut(&Explorer),
 ) -> ExploreResult<(Explorer, SimRunReport)> {
-    explore_sim_judged(app, settings, None, out, resume, cli, progress)
+    explore_sim_with(
+        app,
+        settings,
+        RunParts::default(),
+        out,
+        resume,
+        cli,
+        progress,
+    )
 }
 
-/// [`explore_sim`] with the visual judge `judge` when screenshots are on (see
-/// [`SimRunSettings::dedup_with`]): how the binary runs with a model's judge.
+/// [`explore_sim`] with the parts the caller gives: a visual judge, used when
+/// screenshots are on (see [`SimRunSettings::dedup_with`]), and a region annotator (see
+/// [`SimRunSettings::annotator_with`]). How the binary runs with a model.
 ///
 /// # Errors
 /// As [`explore_sim`].
-pub fn explore_sim_judged(
+pub fn explore_sim_with(
     app: Arc<SimApp>,
     settings: &SimRunSettings,
-    judge: Option<Box<dyn VisualJudge>>,
+    parts: RunParts,
     out: Option<&Path>,
     resume: Option<&Checkpoint>,
     cli: &serde_json::Value,
     progress: &mut dyn FnMut(&Explorer),
 ) -> ExploreResult<(Explorer, SimRunReport)> {
     let mut extra = SimExtra::default();
-    let (config, judge) = settings.dedup_with(judge)?;
+    let (config, judge) = settings.dedup_with(parts.judge)?;
+    let annotator = settings.annotator_with(parts.annotator)?;
     if let Some(cp) = resume {
         extra = serde_json::from_value(cp.extra.get("sim").cloned().unwrap_or_default())
             .map_err(|e| ExploreError::Setting(format!("checkpoint extra.sim: {e}")))?;
@@ -253,13 +314,7 @@ pub fn explore_sim_judged(
     let mut ex = if let Some(cp) = resume {
         let graph = cp.graph.to_graph();
         let dedup = ScreenDeduper::from_graph(&graph, config, judge, out);
-        Explorer::resume(
-            cp,
-            settings.steps,
-            Box::new(HeuristicAnnotator),
-            dedup,
-            size,
-        )?
+        Explorer::resume(cp, settings.steps, annotator, dedup, size)?
     } else {
         let mut rc = RunConfig::with_budget(settings.steps);
         rc.droidbot_random = settings.droidbot_random;
@@ -272,7 +327,7 @@ pub fn explore_sim_judged(
             &package,
             rc,
             settings.budgets,
-            Box::new(HeuristicAnnotator),
+            annotator,
             ScreenDeduper::new(config, judge),
             size,
         )?
