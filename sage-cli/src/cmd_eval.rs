@@ -94,10 +94,11 @@ impl AgentChoice {
         test: &Path,
         out: &Path,
         vlm: &crate::vlm::VlmArgs,
+        variant: sage_eval::PromptVariant,
     ) -> anyhow::Result<Box<dyn Agent>> {
         match self {
             AgentChoice::Reference(r) => Ok(r.build(samples)),
-            AgentChoice::Vlm => crate::vlm::offline_agent(vlm, test, out),
+            AgentChoice::Vlm => crate::vlm::offline_agent(vlm, variant, test, out),
         }
     }
 }
@@ -122,6 +123,10 @@ struct AgentArgs {
     agent: AgentChoice,
     #[command(flatten)]
     vlm: crate::vlm::VlmArgs,
+    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot
+    /// (the one its test set was built for). Read only with `--agent vlm`.
+    #[arg(long, default_value = "fullcot", value_parser = crate::vlm::parse_variant, value_name = "VARIANT")]
+    vlm_variant: sage_eval::PromptVariant,
     /// The test set, `DIR/test_samples.jsonl` (screens are read relative to DIR).
     #[arg(long)]
     test: PathBuf,
@@ -334,7 +339,9 @@ fn load_samples(test: &Path) -> anyhow::Result<Vec<TestSample>> {
 
 fn run_agent_cmd(a: &AgentArgs) -> anyhow::Result<Outcome> {
     let samples = load_samples(&a.test)?;
-    let mut agent = a.agent.build_offline(&samples, &a.test, &a.out, &a.vlm)?;
+    let mut agent = a
+        .agent
+        .build_offline(&samples, &a.test, &a.out, &a.vlm, a.vlm_variant)?;
     let bar = progress(samples.len() as u64, agent.name());
     let start = std::time::Instant::now();
     let preds = run_agent(agent.as_mut(), &samples, &dataset_dir(&a.test), |i| {

@@ -46,10 +46,6 @@ pub struct VlmArgs {
     /// Do not send `response_format: json_object` (for servers that reject it).
     #[arg(long)]
     pub vlm_no_json_mode: bool,
-    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot
-    /// (the one its test set was built for).
-    #[arg(long, default_value = "fullcot", value_parser = parse_variant, value_name = "VARIANT")]
-    pub vlm_variant: PromptVariant,
 }
 
 /// Wraps the key at once, so that not even a `{:?}` of the arguments shows it.
@@ -58,7 +54,8 @@ fn parse_key(s: &str) -> Result<ApiKey, String> {
     Ok(ApiKey::new(s.trim()))
 }
 
-fn parse_variant(s: &str) -> Result<PromptVariant, String> {
+/// `--vlm-variant` value parser.
+pub fn parse_variant(s: &str) -> Result<PromptVariant, String> {
     PromptVariant::parse(s)
         .ok_or_else(|| format!("{s:?}: expected direct, nocot, fullcot or partcot"))
 }
@@ -135,6 +132,7 @@ impl VlmArgs {
 /// reference agent answers the steps the model cannot.
 pub fn offline_agent(
     args: &VlmArgs,
+    variant: PromptVariant,
     test: &std::path::Path,
     out: &std::path::Path,
 ) -> anyhow::Result<Box<dyn Agent>> {
@@ -148,7 +146,7 @@ pub fn offline_agent(
     let vlm = std::sync::Arc::new(args.build(&out_dir)?);
     let agent = VlmAgent::new(
         vlm,
-        args.vlm_variant,
+        variant,
         &dataset,
         Box::new(NoPriorAgent),
         args.vlm_prompts.as_deref(),
@@ -178,16 +176,15 @@ mod tests {
             "m",
             "--vlm-api-key",
             "sk-flag-SECRET-42",
-            "--vlm-variant",
-            "partcot",
         ])
         .unwrap();
         assert!(!format!("{cli:?}").contains("sk-flag-SECRET-42"));
-        assert_eq!(cli.vlm.vlm_variant, PromptVariant::PartCot);
         let dir = tempfile::tempdir().unwrap();
         let vlm = cli.vlm.build(dir.path()).unwrap();
         assert!(!format!("{vlm:?}").contains("sk-flag-SECRET-42"));
         assert_eq!(vlm.client.config().model, "m");
-        assert!(Cli::try_parse_from(["t", "--vlm-variant", "fancy"]).is_err());
+        assert!(Cli::try_parse_from(["t", "--vlm-timeout", "soon"]).is_err());
+        assert_eq!(parse_variant("partcot"), Ok(PromptVariant::PartCot));
+        assert!(parse_variant("fancy").is_err());
     }
 }
