@@ -82,6 +82,18 @@ fn records(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// Asserts that the model object `seam` of a `--json` summary shows no answer used and
+/// every question refused, asked once more and fallen back (one corrective retry each;
+/// repeated questions come from the cache); returns the number of fallbacks.
+pub(crate) fn all_fell_back(summary: &serde_json::Value, seam: &str) -> u64 {
+    let m = &summary[seam];
+    let fallbacks = m["fallbacks"].as_u64().unwrap();
+    assert!(fallbacks > 0, "{summary}");
+    assert_eq!(m["answers"], 0, "{summary}");
+    assert_eq!(m["requests"].as_u64(), Some(2 * fallbacks), "{summary}");
+    fallbacks
+}
+
 #[test]
 fn perturb_rephrases_t1_with_the_model_and_caches() {
     let tmp = tempfile::tempdir().unwrap();
@@ -126,13 +138,8 @@ fn perturb_falls_back_to_the_rules_when_the_model_breaks_the_contract() {
     let model = FakeModel::start(vec![Play::Answer(format!(r#"{{"text": "{long}"}}"#))]);
     let out = tmp.path().join("out/perturbed.jsonl");
     let summary = perturb(&priors, &graph, &model.url, &out);
-    let r = &summary["rephraser"];
-    let fallbacks = r["fallbacks"].as_u64().unwrap();
-    assert!(fallbacks > 0, "{summary}");
-    assert_eq!(r["answers"], 0, "{summary}");
-    // One corrective retry each (repeated questions come from the cache).
-    assert_eq!(r["requests"].as_u64(), Some(2 * fallbacks), "{summary}");
-    let cached = r["cache_hits"].as_u64().unwrap();
+    let fallbacks = all_fell_back(&summary, "rephraser");
+    let cached = summary["rephraser"]["cache_hits"].as_u64().unwrap();
     assert_eq!(model.hits() as u64 + cached, 2 * fallbacks, "{summary}");
     let recs = records(&out);
     assert!(recs.iter().all(|x| !x.to_string().contains("word word")));

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use crate::fake_model::{FakeModel, Play};
-use crate::perturb_vlm::{p, priors, sage};
+use crate::perturb_vlm::{all_fell_back, p, priors, sage};
 
 fn json_of(out: &std::process::Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("--json prints one JSON object")
@@ -102,11 +102,7 @@ fn describer_falls_back_to_the_dump_when_the_model_breaks_the_contract() {
     let model = FakeModel::start(vec![Play::Answer(format!(r#"{{"goal": "{long}"}}"#))]);
     let out = tmp.path().join("vlm/priors.jsonl");
     let summary = build_priors(&graph, &model.url, &out);
-    let d = &summary["describer"];
-    let fallbacks = d["fallbacks"].as_u64().unwrap();
-    assert!(fallbacks > 0, "{summary}");
-    assert_eq!(d["answers"], 0, "{summary}");
-    assert_eq!(d["requests"].as_u64(), Some(2 * fallbacks), "{summary}");
+    let fallbacks = all_fell_back(&summary, "describer");
     // Every goal fell back, so the file is that of the xml describer, byte for byte.
     assert_eq!(
         std::fs::read(&out).unwrap(),
@@ -137,7 +133,15 @@ fn perturbed(dir: &Path) -> (PathBuf, PathBuf) {
     (out, graph)
 }
 
-fn dataset(perturbed: &Path, graph: &Path, out: &Path, teacher: &[&str]) -> serde_json::Value {
+/// `sage dataset build` of `perturbed`, with the model teacher at `model` when given
+/// (and the `extra` flags).
+fn dataset(
+    perturbed: &Path,
+    graph: &Path,
+    out: &Path,
+    model: Option<&str>,
+    extra: &[&str],
+) -> serde_json::Value {
     let mut args = vec![
         "dataset",
         "build",
@@ -151,7 +155,17 @@ fn dataset(perturbed: &Path, graph: &Path, out: &Path, teacher: &[&str]) -> serd
         "4",
         "--json",
     ];
-    args.extend_from_slice(teacher);
+    if let Some(url) = model {
+        args.extend_from_slice(&[
+            "--teacher",
+            "vlm",
+            "--vlm-url",
+            url,
+            "--vlm-model",
+            "test-vl",
+        ]);
+    }
+    args.extend_from_slice(extra);
     json_of(&sage(&args))
 }
 
@@ -173,19 +187,11 @@ fn teacher_writes_thoughts_with_the_model_and_falls_back_to_the_template() {
     let tmp = tempfile::tempdir().unwrap();
     let (perturbed, graph) = perturbed(tmp.path());
     let template = tmp.path().join("ds-template");
-    dataset(&perturbed, &graph, &template, &[]);
+    dataset(&perturbed, &graph, &template, None, &[]);
     let thought = "The Settings entry is on screen and serves the goal.";
     let model = FakeModel::start(vec![Play::Answer(format!(r#"{{"thought": "{thought}"}}"#))]);
     let ds = tmp.path().join("ds-vlm");
-    let teacher = [
-        "--teacher",
-        "vlm",
-        "--vlm-url",
-        &model.url,
-        "--vlm-model",
-        "test-vl",
-    ];
-    let stats = dataset(&perturbed, &graph, &ds, &teacher);
+    let stats = dataset(&perturbed, &graph, &ds, Some(&model.url), &[]);
     let t = &stats["teacher"];
     assert!(model.hits() > 0, "{stats}");
     assert_eq!(t["fallbacks"], 0, "{stats}");
@@ -212,17 +218,13 @@ fn teacher_writes_thoughts_with_the_model_and_falls_back_to_the_template() {
     let asked = model.hits();
     let again = tmp.path().join("ds-vlm2");
     let cache = ds.join(".sage-cache/vlm");
-    let teacher2 = [
-        "--teacher",
-        "vlm",
-        "--vlm-url",
-        &model.url,
-        "--vlm-model",
-        "test-vl",
-        "--vlm-cache",
-        p(&cache),
-    ];
-    dataset(&perturbed, &graph, &again, &teacher2);
+    dataset(
+        &perturbed,
+        &graph,
+        &again,
+        Some(&model.url),
+        &["--vlm-cache", p(&cache)],
+    );
     assert_eq!(model.hits(), asked, "the rerun made no request");
     assert_eq!(
         std::fs::read(ds.join("train.json")).unwrap(),
@@ -234,15 +236,7 @@ fn teacher_writes_thoughts_with_the_model_and_falls_back_to_the_template() {
         r#"{"thought": "The prior fits, so FOLLOW it."}"#.into(),
     )]);
     let fb = tmp.path().join("ds-fallback");
-    let teacher3 = [
-        "--teacher",
-        "vlm",
-        "--vlm-url",
-        &verdict.url,
-        "--vlm-model",
-        "test-vl",
-    ];
-    let stats = dataset(&perturbed, &graph, &fb, &teacher3);
+    let stats = dataset(&perturbed, &graph, &fb, Some(&verdict.url), &[]);
     let t = &stats["teacher"];
     assert!(t["fallbacks"].as_u64().unwrap() > 0, "{stats}");
     assert_eq!(t["answers"], 0, "{stats}");
