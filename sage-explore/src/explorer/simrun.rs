@@ -444,4 +444,66 @@ mod tests {
             "{err}"
         );
     }
+
+    /// An annotator that calls every node a distraction, to tell which one a run got.
+    struct AllDistraction;
+
+    impl RegionAnnotator for AllDistraction {
+        fn annotate(
+            &self,
+            screen: &sage_graph::Screen,
+            size: (u32, u32),
+        ) -> super::super::RegionMap {
+            let mut m = HeuristicAnnotator.annotate(screen, size);
+            m.regions.fill(sage_graph::Region::Distraction);
+            m
+        }
+    }
+
+    #[test]
+    fn the_annotator_comes_from_the_settings_and_vlm_needs_one_given() {
+        let screen = sage_graph::Screen::parse(
+            r#"<hierarchy><node class="android.widget.Button" text="OK" clickable="true" bounds="[0,0][100,100]"/></hierarchy>"#,
+            "<test>",
+        )
+        .unwrap();
+        let heuristic = HeuristicAnnotator.annotate(&screen, (1080, 1920));
+        let mut s = SimRunSettings::new(Policy::Sage, 1, 10);
+        for name in [None, Some("heuristic")] {
+            s.annotator = name.map(str::to_string);
+            let a = s.annotator_with(None).unwrap();
+            assert_eq!(a.annotate(&screen, (1080, 1920)).regions, heuristic.regions);
+        }
+        let given = s.annotator_with(Some(Box::new(AllDistraction))).unwrap();
+        assert!(
+            given
+                .annotate(&screen, (1080, 1920))
+                .regions
+                .iter()
+                .all(|r| *r == sage_graph::Region::Distraction),
+            "a given annotator is used"
+        );
+        s.annotator = Some("vlm".into());
+        let err = s
+            .annotator_with(None)
+            .err()
+            .expect("vlm needs a model")
+            .to_string();
+        assert!(
+            err.contains("field `annotator`") && err.contains("--vlm-url"),
+            "{err}"
+        );
+        assert!(s.annotator_with(Some(Box::new(AllDistraction))).is_ok());
+        s.annotator = Some("nope".into());
+        let err = s.annotator_with(None).err().expect("unknown").to_string();
+        assert!(
+            err.contains("\"nope\"") && err.contains("heuristic, vlm"),
+            "{err}"
+        );
+        // Recorded only when chosen: old checkpoints without the field still load.
+        let json = serde_json::to_value(SimRunSettings::new(Policy::Sage, 1, 10)).unwrap();
+        assert!(json.get("annotator").is_none());
+        let back: SimRunSettings = serde_json::from_value(json).unwrap();
+        assert_eq!(back.annotator, None);
+    }
 }
