@@ -2,6 +2,7 @@
 //! assemble a cross-dataset matrix, and evaluate agents online on the simulator.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::Context as _;
 use sage_eval::{
@@ -29,6 +30,7 @@ sage eval agent --agent gated --test data/test/test_samples.jsonl --out gated.js
 sage eval offline --test data/test/test_samples.jsonl --pred gated.jsonl --out reports/gated\n  \
 sage eval compare --test data/test/test_samples.jsonl --pred gated.jsonl --pred blind.jsonl --json\n  \
 sage eval online --app app_v2.json --graph graph_v1.json --agent gated --tasks 50 --seed 1\n  \
+sage eval online --app app_v2.json --graph graph_v1.json --agent vlm --vlm-url http://localhost:8000/v1 --vlm-model qwen2.5-vl --out online-qwen\n  \
 sage eval online-suite --apps 10 --steps 600 --tasks 50 --seed 1"
 )]
 pub struct EvalArgs {
@@ -73,15 +75,22 @@ impl AgentChoice {
         }
     }
 
-    /// Builds the agent for one online episode (no targets exist there).
-    pub fn build_online(&self) -> anyhow::Result<Box<dyn Agent>> {
+    /// Builds the agent for one online episode (no targets exist there); the model
+    /// agent needs `model`, built once for the run (see [`crate::vlm::online_agent`]).
+    pub fn build_online(
+        &self,
+        model: Option<&Arc<crate::vlm::Vlm>>,
+        vlm: &crate::vlm::VlmArgs,
+        variant: sage_eval::PromptVariant,
+    ) -> anyhow::Result<Box<dyn Agent>> {
         match self {
             AgentChoice::Reference(ReferenceAgent::Oracle) => anyhow::bail!(
-                "--agent oracle answers from the targets of a test set; online, use no-prior, blind-follow or gated"
+                "--agent oracle answers from the targets of a test set; online, use no-prior, blind-follow, gated or vlm"
             ),
             AgentChoice::Reference(r) => Ok(r.build(&[])),
             AgentChoice::Vlm => {
-                anyhow::bail!("--agent vlm is not available for `sage eval online` yet")
+                let model = model.context("--agent vlm: no model was set up")?;
+                crate::vlm::online_agent(model, vlm, variant)
             }
         }
     }
@@ -95,13 +104,20 @@ impl AgentChoice {
         out: &Path,
         vlm: &crate::vlm::VlmArgs,
         variant: sage_eval::PromptVariant,
-    ) -> anyhow::Result<Box<dyn Agent>> {
+    ) -> anyhow::Result<OfflineAgent> {
         match self {
-            AgentChoice::Reference(r) => Ok(r.build(samples)),
-            AgentChoice::Vlm => crate::vlm::offline_agent(vlm, variant, test, out),
+            AgentChoice::Reference(r) => Ok((r.build(samples), None)),
+            AgentChoice::Vlm => {
+                let (agent, model) = crate::vlm::offline_agent(vlm, variant, test, out)?;
+                Ok((agent, Some(model)))
+            }
         }
     }
 }
+
+/// An agent for a test set, and the model behind it when it is `vlm` (for the run's
+/// summary line).
+pub type OfflineAgent = (Box<dyn Agent>, Option<Arc<crate::vlm::Vlm>>);
 
 /// `--agent` value parser.
 pub fn parse_agent(s: &str) -> Result<AgentChoice, String> {
@@ -222,9 +238,21 @@ struct OnlineArgs {
     /// from it and perturbed under each condition.
     #[arg(long)]
     graph: PathBuf,
-    /// The agent: no-prior, blind-follow or gated.
+    /// The agent: no-prior, blind-follow, gated, or vlm (a model through the --vlm-*
+    /// flags, shown the simulator's screenshot at every step; the no-prior agent
+    /// answers the steps it cannot).
     #[arg(long, value_parser = parse_agent)]
     agent: AgentChoice,
+    #[command(flatten)]
+    vlm: crate::vlm::VlmArgs,
+    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot.
+    /// Read only with `--agent vlm`.
+    #[arg(long, default_value = "fullcot", value_parser = crate::vlm::parse_variant, value_name = "VARIANT")]
+    vlm_variant: sage_eval::PromptVariant,
+    /// Also write the report into DIR (online.json, online.md); with `--agent vlm` the
+    /// model's response cache and vlm_log.jsonl go there too (required then).
+    #[arg(long, value_name = "DIR", required_if_eq("agent", "vlm"))]
+    out: Option<PathBuf>,
     /// Most tasks.
     #[arg(long, default_value_t = 50)]
     tasks: usize,
@@ -243,8 +271,17 @@ struct OnlineArgs {
 }
 
 fn run_online(a: &OnlineArgs) -> anyhow::Result<Outcome> {
-    // Fail on an agent that cannot act online before any work.
-    drop(a.agent.build_online()?);
+    // The model (one for all episodes), then an agent that cannot act online fails
+    // before any work.
+    let model = match (&a.agent, &a.out) {
+        (AgentChoice::Vlm, Some(out)) => Some(Arc::new(a.vlm.build_in(out, "--agent vlm")?)),
+        (AgentChoice::Vlm, None) => anyhow::bail!("--agent vlm needs --out DIR"),
+        _ => None,
+    };
+    drop(
+        a.agent
+            .build_online(model.as_ref(), &a.vlm, a.vlm_variant)?,
+    );
     let app = std::sync::Arc::new(sage_explore::SimApp::load(&a.app)?);
     let graph_path = if a.graph.is_dir() {
         a.graph.join("graph.json")
@@ -276,7 +313,7 @@ fn run_online(a: &OnlineArgs) -> anyhow::Result<Outcome> {
     // `build_online` succeeded above and is deterministic in the choice.
     let mut make = || {
         agent
-            .build_online()
+            .build_online(model.as_ref(), &a.vlm, a.vlm_variant)
             .unwrap_or_else(|_| ReferenceAgent::NoPrior.build(&[]))
     };
     let report = sage_eval::evaluate_online(
@@ -302,8 +339,21 @@ fn run_online(a: &OnlineArgs) -> anyhow::Result<Outcome> {
         report.tasks.len(),
         start.elapsed()
     );
+    if let Some(m) = &model {
+        eprintln!("{}", m.summary_line(&report.agent, "no-prior"));
+    }
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let json = serde_json::to_string_pretty(&report.to_json())? + "\n";
+        sage_graph::write_atomic(&dir.join("online.json"), json.as_bytes())?;
+        sage_graph::write_atomic(&dir.join("online.md"), report.to_markdown().as_bytes())?;
+    }
     if a.json {
-        print_json(&report.to_json())?;
+        let mut v = report.to_json();
+        if let Some(m) = &model {
+            v["model"] = m.summary();
+        }
+        print_json(&v)?;
     } else {
         print!("{}", report.to_markdown());
     }
@@ -339,9 +389,9 @@ fn load_samples(test: &Path) -> anyhow::Result<Vec<TestSample>> {
 
 fn run_agent_cmd(a: &AgentArgs) -> anyhow::Result<Outcome> {
     let samples = load_samples(&a.test)?;
-    let mut agent = a
-        .agent
-        .build_offline(&samples, &a.test, &a.out, &a.vlm, a.vlm_variant)?;
+    let (mut agent, model) =
+        a.agent
+            .build_offline(&samples, &a.test, &a.out, &a.vlm, a.vlm_variant)?;
     let bar = progress(samples.len() as u64, agent.name());
     let start = std::time::Instant::now();
     let preds = run_agent(agent.as_mut(), &samples, &dataset_dir(&a.test), |i| {
@@ -364,6 +414,9 @@ fn run_agent_cmd(a: &AgentArgs) -> anyhow::Result<Outcome> {
         a.out.display(),
         start.elapsed()
     );
+    if let Some(m) = &model {
+        eprintln!("{}", m.summary_line(agent.name(), "no-prior"));
+    }
     Ok(Outcome::Ok)
 }
 

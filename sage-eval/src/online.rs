@@ -369,7 +369,10 @@ fn run_episode(
     step_limit: usize,
     seed: u64,
 ) -> Result<Episode> {
-    let mut dev = SimDevice::shared(Arc::clone(app), seed);
+    // Screenshots cost a rendering per step: only for agents that read them (taking
+    // them draws nothing from the device's random stream, so the app behaves the same).
+    let mut dev =
+        SimDevice::shared(Arc::clone(app), seed).with_screenshots(agent.wants_screenshots());
     dev.restart_app().map_err(|e| device_err(&e))?;
     let (w, h) = dev.screen_size();
     let screen_ref = ScreenRef {
@@ -406,7 +409,7 @@ fn run_episode(
             screen: screen_ref.clone(),
             coords: CoordSystem::Abs,
         };
-        let response = agent.respond(&input, &screen)?;
+        let response = agent.respond_seen(&input, &screen, obs.screenshot.as_deref())?;
         ep.steps += 1;
         let Some(tool) = parse_response(&response).tool else {
             ep.unparsed += 1;

@@ -135,7 +135,7 @@ pub fn offline_agent(
     variant: PromptVariant,
     test: &std::path::Path,
     out: &std::path::Path,
-) -> anyhow::Result<Box<dyn Agent>> {
+) -> anyhow::Result<(Box<dyn Agent>, std::sync::Arc<Vlm>)> {
     let parent = |p: &std::path::Path| {
         p.parent()
             .filter(|d| !d.as_os_str().is_empty())
@@ -145,9 +145,27 @@ pub fn offline_agent(
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let vlm = std::sync::Arc::new(args.build(&out_dir)?);
     let agent = VlmAgent::new(
-        vlm,
+        std::sync::Arc::clone(&vlm),
         variant,
         &dataset,
+        Box::new(NoPriorAgent),
+        args.vlm_prompts.as_deref(),
+    )?;
+    Ok((Box::new(agent), vlm))
+}
+
+/// `sage eval online --agent vlm`: the model agent of one episode (one per episode, all
+/// sharing `vlm`); the no-prior reference agent answers the steps the model cannot.
+pub fn online_agent(
+    vlm: &std::sync::Arc<Vlm>,
+    args: &VlmArgs,
+    variant: PromptVariant,
+) -> anyhow::Result<Box<dyn Agent>> {
+    // Online prompts carry the simulator's screenshot, not files of a dataset folder.
+    let agent = VlmAgent::new(
+        std::sync::Arc::clone(vlm),
+        variant,
+        std::path::Path::new("."),
         Box::new(NoPriorAgent),
         args.vlm_prompts.as_deref(),
     )?;

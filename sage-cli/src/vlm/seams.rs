@@ -455,9 +455,10 @@ fn coordinates_in_range(tool: &Value, input: &ModelInput) -> Result<(), String> 
     Ok(())
 }
 
-/// The policy under test for `sage eval agent --agent vlm`: the step prompt of the
-/// dataset ([`build_prompt`] with the test set's prompt variant) and the screenshot go
-/// to the model; its answer must parse (sage-eval's response parser) with coordinates
+/// The policy under test for `sage eval agent --agent vlm` and `sage eval online
+/// --agent vlm`: the step prompt ([`build_prompt`] with the test set's prompt variant)
+/// and the screenshot (the dataset's file offline, the simulator's online) go to the
+/// model; its answer must parse (sage-eval's response parser) with coordinates
 /// on the screen. After one corrective retry the fallback agent answers, and the run
 /// log says so.
 pub struct VlmAgent {
@@ -499,33 +500,46 @@ impl VlmAgent {
     }
 }
 
-impl Drop for VlmAgent {
-    /// One summary line on stderr at the end of a run: how many answers came from the
-    /// model, the cache, the corrective retry and the fallback agent.
-    fn drop(&mut self) {
-        let s = self.vlm.client.stats();
-        let c = self.vlm.log.counts();
-        if s.requests > 0 || c.fallbacks > 0 {
-            eprintln!(
-                "{}: {} model requests ({} from the cache, {} HTTP retries); {} answers needed the corrective retry, {} fell back to {} (see vlm_log.jsonl)",
-                self.name,
-                s.requests,
-                s.cache_hits,
-                s.retries,
-                c.retried,
-                c.fallbacks,
-                self.fallback.name()
-            );
-        }
-    }
-}
-
 impl Agent for VlmAgent {
     fn name(&self) -> &str {
         &self.name
     }
 
     fn respond(&mut self, input: &ModelInput, screen: &Screen) -> sage_eval::Result<String> {
+        self.answer(input, screen, Shown::DatasetFiles)
+    }
+
+    fn wants_screenshots(&self) -> bool {
+        true
+    }
+
+    fn respond_seen(
+        &mut self,
+        input: &ModelInput,
+        screen: &Screen,
+        screenshot: Option<&[u8]>,
+    ) -> sage_eval::Result<String> {
+        self.answer(input, screen, Shown::Online(screenshot))
+    }
+}
+
+/// Where the screenshot of a step comes from.
+#[derive(Clone, Copy)]
+enum Shown<'a> {
+    /// Offline: the prompt's images, files of the dataset folder.
+    DatasetFiles,
+    /// Online: the simulator's screenshot (`None` when it took none).
+    Online(Option<&'a [u8]>),
+}
+
+impl VlmAgent {
+    /// The answer to one step, shown the screenshot `shown` names.
+    fn answer(
+        &mut self,
+        input: &ModelInput,
+        screen: &Screen,
+        shown: Shown<'_>,
+    ) -> sage_eval::Result<String> {
         let digest = screen_digest(screen, &input.screen, input.coords);
         let p = build_prompt(input, self.variant, Some(&digest));
         let system = p.messages.first().map(|m| m.content.clone());
@@ -535,11 +549,16 @@ impl Agent for VlmAgent {
             .map(|m| m.content.clone())
             .unwrap_or_default();
         let mut images = Vec::new();
-        for rel in &p.images {
-            // Only images inside the dataset folder are read.
-            if let Ok(safe) = sage_eval::safe_relative(rel) {
-                if let Ok(b) = std::fs::read(self.dataset_dir.join(safe)) {
-                    images.push(b);
+        match shown {
+            Shown::Online(shot) => images.extend(shot.map(<[u8]>::to_vec)),
+            Shown::DatasetFiles => {
+                for rel in &p.images {
+                    // Only images inside the dataset folder are read.
+                    if let Ok(safe) = sage_eval::safe_relative(rel) {
+                        if let Ok(b) = std::fs::read(self.dataset_dir.join(safe)) {
+                            images.push(b);
+                        }
+                    }
                 }
             }
         }

@@ -363,3 +363,112 @@ fn annotator_with_the_model_steers_the_budgets_and_falls_back_to_the_heuristic()
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--vlm-url"), "{err}");
 }
+
+/// `sage eval online` on version 2 of generated app 1 with priors from an exploration of
+/// version 1, agent `agent` (and `extra` flags); the `--json` report.
+fn online(dir: &Path, agent: &str, extra: &[&str]) -> serde_json::Value {
+    let run = dir.join("v1");
+    let v2 = dir.join("v2.json");
+    if !v2.exists() {
+        sage(&[
+            "explore",
+            "--app",
+            "sim:gen:1",
+            "--steps",
+            "300",
+            "--seed",
+            "1",
+            "--out",
+            p(&run),
+        ]);
+        sage(&["sim", "drift", "sim:gen:1", "--seed", "1", "--out", p(&v2)]);
+    }
+    let graph = run.join("graph.json");
+    let mut args = vec![
+        "eval",
+        "online",
+        "--app",
+        p(&v2),
+        "--graph",
+        p(&graph),
+        "--agent",
+        agent,
+        "--tasks",
+        "4",
+        "--max-steps",
+        "5",
+        "--bootstrap",
+        "0",
+        "--seed",
+        "2",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    json_of(&sage(&args))
+}
+
+#[test]
+fn online_evaluation_of_the_model_agent_sees_screenshots_and_falls_back_to_no_prior() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("online-vlm");
+    let stop = "Action: stop, the task is done.\n<tool_call>\n{\"name\": \"mobile_use\", \"arguments\": {\"action\": \"terminate\", \"status\": \"success\"}}\n</tool_call>";
+    let model = FakeModel::start(vec![Play::Answer(stop.into())]);
+    let flags = [
+        "--vlm-url",
+        &model.url,
+        "--vlm-model",
+        "test-vl",
+        "--out",
+        p(&out),
+    ];
+    let r = online(tmp.path(), "vlm", &flags);
+    assert_eq!(r["agent"], "vlm:test-vl", "{}", r["agent"]);
+    assert_eq!(r["model"]["fallbacks"], 0, "{}", r["model"]);
+    let episodes = r["episodes"].as_array().unwrap();
+    assert!(!episodes.is_empty());
+    // The model stops at once in every episode, as it answered.
+    assert!(
+        episodes
+            .iter()
+            .all(|e| e["steps"] == 1 && e["terminated"] == true),
+        "{episodes:?}"
+    );
+    // Every request carried the simulator's screenshot.
+    let bodies = model.bodies.lock().unwrap().clone();
+    assert!(!bodies.is_empty());
+    assert!(
+        bodies
+            .iter()
+            .all(|b| b.to_string().contains("data:image/png;base64,")),
+        "a request without a screenshot"
+    );
+    assert!(out.join("online.json").is_file() && out.join("online.md").is_file());
+    // A model that is down: every step falls back to the no-prior agent, so the
+    // episodes are exactly those of `--agent no-prior`.
+    let down = FakeModel::start(vec![Play::Status(500, "{}")]);
+    let out2 = tmp.path().join("online-down");
+    let flags = [
+        "--vlm-url",
+        &down.url,
+        "--vlm-model",
+        "test-vl",
+        "--vlm-retries",
+        "0",
+        "--out",
+        p(&out2),
+    ];
+    let fell = online(tmp.path(), "vlm", &flags);
+    let reference = online(tmp.path(), "no-prior", &[]);
+    assert!(down.hits() > 0);
+    assert_eq!(fell["model"]["answers"], 0);
+    assert_eq!(fell["episodes"], reference["episodes"]);
+    // The model agent needs a folder for its cache and log.
+    let o = Command::new(env!("CARGO_BIN_EXE_sage"))
+        .args([
+            "eval", "online", "--app", "a.json", "--graph", "g.json", "--agent", "vlm",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--out"));
+}

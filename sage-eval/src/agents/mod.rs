@@ -40,6 +40,26 @@ pub trait Agent {
     /// `Decision:`, `Action:` and a `<tool_call>`). `screen` is the parsed XML of
     /// `input.screen`.
     fn respond(&mut self, input: &ModelInput, screen: &Screen) -> Result<String>;
+
+    /// Whether the agent looks at screenshots: online episodes then take one at every
+    /// step and hand it to [`Agent::respond_seen`]. The reference agents do not.
+    fn wants_screenshots(&self) -> bool {
+        false
+    }
+
+    /// [`Agent::respond`] in an online episode, with the PNG screenshot of the current
+    /// screen when the agent [wants screenshots](Agent::wants_screenshots) and the device
+    /// could take one (`input.screen.image` names no file there). By default the
+    /// screenshot is ignored.
+    fn respond_seen(
+        &mut self,
+        input: &ModelInput,
+        screen: &Screen,
+        screenshot: Option<&[u8]>,
+    ) -> Result<String> {
+        let _ = screenshot;
+        self.respond(input, screen)
+    }
 }
 
 /// The reference agents, by name.

@@ -813,6 +813,62 @@ fn online_evaluation_on_a_drifted_generated_app() {
     assert_eq!(gated.gain.get("other").copied(), Some(0.0));
     // Same inputs and seed, same report.
     assert_eq!(gated, run(true));
+    // An agent that reads screenshots gets a PNG at every step, and taking them does
+    // not change the app: acting as no-prior, it scores exactly as no-prior.
+    struct Looking {
+        inner: NoPriorAgent,
+        shots: std::rc::Rc<std::cell::Cell<(usize, usize)>>,
+    }
+    impl Agent for Looking {
+        fn name(&self) -> &'static str {
+            "looking"
+        }
+        fn respond(
+            &mut self,
+            _: &sage_eval::ModelInput,
+            _: &sage_graph::Screen,
+        ) -> sage_eval::Result<String> {
+            unreachable!("online episodes call respond_seen")
+        }
+        fn wants_screenshots(&self) -> bool {
+            true
+        }
+        fn respond_seen(
+            &mut self,
+            input: &sage_eval::ModelInput,
+            screen: &sage_graph::Screen,
+            shot: Option<&[u8]>,
+        ) -> sage_eval::Result<String> {
+            let (steps, pngs) = self.shots.get();
+            let png = shot.is_some_and(|b| b.starts_with(b"\x89PNG\r\n\x1a\n"));
+            self.shots.set((steps + 1, pngs + usize::from(png)));
+            self.inner.respond(input, screen)
+        }
+    }
+    let shots = std::rc::Rc::new(std::cell::Cell::new((0, 0)));
+    let mut make = || -> Box<dyn Agent> {
+        Box::new(Looking {
+            inner: NoPriorAgent,
+            shots: std::rc::Rc::clone(&shots),
+        })
+    };
+    let looking = evaluate_online(
+        &sage_eval::OnlineSetup {
+            app_v2: &v2,
+            graph_v1: &graph,
+            priors: &priors,
+            perturber: &perturber,
+            describer: &sage_prior::XmlDescriber,
+        },
+        &mut make,
+        &cfg,
+        |_, _| {},
+    )
+    .unwrap();
+    let (steps, pngs) = shots.get();
+    assert!(steps > 0);
+    assert_eq!(pngs, steps, "a screenshot at every step");
+    assert_eq!(looking.episodes, none.episodes);
 }
 
 /// A bottom bar of tabs (the first selected) and a drawer button, 1080 px wide.
