@@ -761,27 +761,24 @@ fn online_evaluation_on_a_drifted_generated_app() {
             ..Default::default()
         },
     };
+    let setup = sage_eval::OnlineSetup {
+        app_v2: &v2,
+        graph_v1: &graph,
+        priors: &priors,
+        perturber: &perturber,
+        describer: &sage_prior::XmlDescriber,
+    };
+    let evaluate = |make: &mut dyn FnMut() -> Box<dyn Agent>| {
+        evaluate_online(&setup, make, &cfg, |_, _| {}).unwrap()
+    };
     let run = |gated: bool| {
-        let mut make = || -> Box<dyn Agent> {
+        evaluate(&mut || -> Box<dyn Agent> {
             if gated {
                 ReferenceAgent::Gated.build(&[])
             } else {
                 Box::new(NoPriorAgent)
             }
-        };
-        evaluate_online(
-            &sage_eval::OnlineSetup {
-                app_v2: &v2,
-                graph_v1: &graph,
-                priors: &priors,
-                perturber: &perturber,
-                describer: &sage_prior::XmlDescriber,
-            },
-            &mut make,
-            &cfg,
-            |_, _| {},
-        )
-        .unwrap()
+        })
     };
     let gated = run(true);
     let none = run(false);
@@ -852,19 +849,7 @@ fn online_evaluation_on_a_drifted_generated_app() {
             shots: std::rc::Rc::clone(&shots),
         })
     };
-    let looking = evaluate_online(
-        &sage_eval::OnlineSetup {
-            app_v2: &v2,
-            graph_v1: &graph,
-            priors: &priors,
-            perturber: &perturber,
-            describer: &sage_prior::XmlDescriber,
-        },
-        &mut make,
-        &cfg,
-        |_, _| {},
-    )
-    .unwrap();
+    let looking = evaluate(&mut make);
     let (steps, pngs) = shots.get();
     assert!(steps > 0);
     assert_eq!(pngs, steps, "a screenshot at every step");
