@@ -13,7 +13,7 @@ use anyhow::Context as _;
 use sage_eval::{OnlineConfig, OnlineReport, ReferenceAgent, evaluate_online};
 use sage_explore::{DEFAULT_SCREENS, DriftSettings, Policy, SimRunSettings, explore_sim};
 
-use super::bootstrap_config;
+use super::{AgentChoice, bootstrap_config, parse_agent};
 use crate::util::{Outcome, print_json, progress};
 
 /// Arguments of `sage eval online-suite`.
@@ -31,9 +31,19 @@ pub(super) struct OnlineSuiteArgs {
     /// Run seed (exploration, drift, task draw, perturbation, devices, bootstrap).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Agents, comma-separated (no-prior, blind-follow, gated).
+    /// Agents, comma-separated (no-prior, blind-follow, gated, vlm: a model through the
+    /// --vlm-* flags, which needs --out).
     #[arg(long, value_delimiter = ',', default_value = "blind-follow,gated")]
     agents: Vec<String>,
+    #[command(flatten)]
+    vlm: crate::vlm::VlmArgs,
+    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot.
+    /// Read only with the vlm agent.
+    #[arg(long, default_value = "fullcot", value_parser = crate::vlm::parse_variant, value_name = "VARIANT")]
+    vlm_variant: sage_eval::PromptVariant,
+    /// The model's response cache and vlm_log.jsonl (needed with the vlm agent).
+    #[arg(long, value_name = "DIR")]
+    out: Option<std::path::PathBuf>,
     /// Most actions per episode.
     #[arg(long, default_value_t = 15)]
     max_steps: usize,
@@ -56,14 +66,12 @@ const COLUMNS: [(&str, &str); 7] = [
     ("retrieved", "Retrieved"),
 ];
 
-fn agents(names: &[String]) -> anyhow::Result<Vec<ReferenceAgent>> {
+fn agents(names: &[String]) -> anyhow::Result<Vec<AgentChoice>> {
     let mut out = Vec::new();
     for n in names {
-        let a: ReferenceAgent = n
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("--agents: {e}"))?;
+        let a = parse_agent(n).map_err(|e| anyhow::anyhow!("--agents: {e}"))?;
         anyhow::ensure!(
-            a != ReferenceAgent::Oracle,
+            a != AgentChoice::Reference(ReferenceAgent::Oracle),
             "--agents: oracle answers from the targets of a test set and cannot act online"
         );
         if !out.contains(&a) {
@@ -109,6 +117,20 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
     anyhow::ensure!(a.apps >= 1, "--apps must be at least 1");
     anyhow::ensure!(a.steps >= 1, "--steps must be at least 1");
     let agents = agents(&a.agents)?;
+    // The model behind the vlm agent: one for every app and episode.
+    let model = if agents.contains(&AgentChoice::Vlm) {
+        let out = a
+            .out
+            .as_deref()
+            .context("--agents vlm needs --out DIR (the model's cache and log)")?;
+        Some(Arc::new(a.vlm.build_in(out, "--agents vlm")?))
+    } else {
+        None
+    };
+    for agent in &agents {
+        // Fail on an agent that cannot be built before any work.
+        drop(agent.build_online(model.as_ref(), &a.vlm, a.vlm_variant)?);
+    }
     let start = Instant::now();
     let cfg = OnlineConfig {
         tasks: a.tasks,
@@ -146,7 +168,12 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
         let perturber =
             sage_perturb::Perturber::new(graph, &priors, sage_perturb::PerturbConfig::default())?;
         for (k, agent) in agents.iter().enumerate() {
-            let mut make = || agent.build(&[]);
+            // Built once above, so building again succeeds.
+            let mut make = || {
+                agent
+                    .build_online(model.as_ref(), &a.vlm, a.vlm_variant)
+                    .unwrap_or_else(|_| ReferenceAgent::NoPrior.build(&[]))
+            };
             let report = match evaluate_online(
                 &sage_eval::OnlineSetup {
                     app_v2: &v2,
@@ -190,6 +217,9 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
         pooled.len(),
         pooled[0].tasks.len()
     );
+    if let Some(m) = &model {
+        eprintln!("{}", m.summary_line("vlm agent", "no-prior"));
+    }
     if a.json {
         let strip = |r: &OnlineReport| {
             let mut v = r.to_json();
@@ -208,6 +238,7 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
             "apps": apps,
             "pooled": pooled,
             "seconds": seconds,
+            "model": model.as_ref().map(|m| m.summary()),
         }))?;
     } else {
         let titles: Vec<&str> = COLUMNS.iter().map(|(_, t)| *t).collect();

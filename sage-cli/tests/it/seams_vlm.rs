@@ -472,3 +472,52 @@ fn online_evaluation_of_the_model_agent_sees_screenshots_and_falls_back_to_no_pr
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--out"));
 }
+
+#[test]
+fn online_suite_runs_the_model_agent_beside_the_reference_agents() {
+    let tmp = tempfile::tempdir().unwrap();
+    let down = FakeModel::start(vec![Play::Status(500, "{}")]);
+    let out = tmp.path().join("suite");
+    let r = json_of(&sage(&[
+        "eval",
+        "online-suite",
+        "--apps",
+        "1",
+        "--steps",
+        "150",
+        "--tasks",
+        "3",
+        "--max-steps",
+        "4",
+        "--bootstrap",
+        "0",
+        "--agents",
+        "no-prior,vlm",
+        "--vlm-url",
+        &down.url,
+        "--vlm-model",
+        "test-vl",
+        "--vlm-retries",
+        "0",
+        "--out",
+        p(&out),
+        "--json",
+    ]));
+    let pooled = r["pooled"].as_array().unwrap();
+    assert_eq!(pooled.len(), 2, "{r}");
+    assert_eq!(pooled[0]["agent"], "no-prior");
+    assert_eq!(pooled[1]["agent"], "vlm:test-vl");
+    // Every step fell back to no-prior, so the model agent scores exactly as no-prior.
+    assert!(down.hits() > 0);
+    assert_eq!(r["model"]["answers"], 0, "{}", r["model"]);
+    assert!(pooled[0]["success"]["none"].is_f64(), "{}", pooled[0]);
+    assert_eq!(pooled[0]["success"], pooled[1]["success"]);
+    assert_eq!(pooled[0]["gain"], pooled[1]["gain"]);
+    assert!(out.join("vlm_log.jsonl").is_file());
+    let o = Command::new(env!("CARGO_BIN_EXE_sage"))
+        .args(["eval", "online-suite", "--apps", "1", "--agents", "vlm"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--out"));
+}
