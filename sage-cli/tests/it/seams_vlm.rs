@@ -15,6 +15,24 @@ fn json_of(out: &std::process::Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("--json prints one JSON object")
 }
 
+/// The flags of the fake model at `url` (no HTTP retries: a model that is down fails
+/// each question at once).
+fn model_at(url: &str) -> [&str; 6] {
+    [
+        "--vlm-url",
+        url,
+        "--vlm-model",
+        "test-vl",
+        "--vlm-retries",
+        "0",
+    ]
+}
+
+/// `sage ARGS EXTRA...` (with `--json` among them): the JSON it prints.
+fn sage_json(args: &[&str], extra: &[&str]) -> serde_json::Value {
+    json_of(&sage(&[args, extra].concat()))
+}
+
 fn goals(priors: &Path) -> Vec<String> {
     std::fs::read_to_string(priors)
         .unwrap()
@@ -165,8 +183,7 @@ fn dataset(
             "test-vl",
         ]);
     }
-    args.extend_from_slice(extra);
-    json_of(&sage(&args))
+    sage_json(&args, extra)
 }
 
 /// The assistant turns of a ShareGPT training file.
@@ -285,7 +302,7 @@ fn describer_and_teacher_with_the_model_need_an_endpoint() {
 }
 
 fn explore(out: &Path, model: &[&str]) -> serde_json::Value {
-    let mut args = vec![
+    let args = [
         "explore",
         "--app",
         "sim:gen:1",
@@ -297,8 +314,7 @@ fn explore(out: &Path, model: &[&str]) -> serde_json::Value {
         p(out),
         "--json",
     ];
-    args.extend_from_slice(model);
-    json_of(&sage(&args))
+    sage_json(&args, model)
 }
 
 #[test]
@@ -310,18 +326,11 @@ fn annotator_with_the_model_steers_the_budgets_and_falls_back_to_the_heuristic()
     // heuristic run, byte for byte.
     let down = FakeModel::start(vec![Play::Status(500, "{}")]);
     let flags = |url: &str| -> Vec<String> {
-        [
-            "--annotator",
-            "vlm",
-            "--vlm-url",
-            url,
-            "--vlm-model",
-            "test-vl",
-            "--vlm-retries",
-            "0",
-        ]
-        .map(str::to_string)
-        .to_vec()
+        ["--annotator", "vlm"]
+            .iter()
+            .chain(&model_at(url))
+            .map(|x| (*x).to_string())
+            .collect()
     };
     let f = flags(&down.url);
     let f: Vec<&str> = f.iter().map(String::as_str).collect();
@@ -384,7 +393,7 @@ fn online(dir: &Path, agent: &str, extra: &[&str]) -> serde_json::Value {
         sage(&["sim", "drift", "sim:gen:1", "--seed", "1", "--out", p(&v2)]);
     }
     let graph = run.join("graph.json");
-    let mut args = vec![
+    let args = [
         "eval",
         "online",
         "--app",
@@ -403,8 +412,7 @@ fn online(dir: &Path, agent: &str, extra: &[&str]) -> serde_json::Value {
         "2",
         "--json",
     ];
-    args.extend_from_slice(extra);
-    json_of(&sage(&args))
+    sage_json(&args, extra)
 }
 
 #[test]
@@ -413,15 +421,11 @@ fn online_evaluation_of_the_model_agent_sees_screenshots_and_falls_back_to_no_pr
     let out = tmp.path().join("online-vlm");
     let stop = "Action: stop, the task is done.\n<tool_call>\n{\"name\": \"mobile_use\", \"arguments\": {\"action\": \"terminate\", \"status\": \"success\"}}\n</tool_call>";
     let model = FakeModel::start(vec![Play::Answer(stop.into())]);
-    let flags = [
-        "--vlm-url",
-        &model.url,
-        "--vlm-model",
-        "test-vl",
-        "--out",
-        p(&out),
-    ];
-    let r = online(tmp.path(), "vlm", &flags);
+    let r = online(
+        tmp.path(),
+        "vlm",
+        &[&model_at(&model.url)[..], &["--out", p(&out)]].concat(),
+    );
     assert_eq!(r["agent"], "vlm:test-vl", "{}", r["agent"]);
     assert_eq!(r["model"]["fallbacks"], 0, "{}", r["model"]);
     let episodes = r["episodes"].as_array().unwrap();
@@ -447,17 +451,11 @@ fn online_evaluation_of_the_model_agent_sees_screenshots_and_falls_back_to_no_pr
     // episodes are exactly those of `--agent no-prior`.
     let down = FakeModel::start(vec![Play::Status(500, "{}")]);
     let out2 = tmp.path().join("online-down");
-    let flags = [
-        "--vlm-url",
-        &down.url,
-        "--vlm-model",
-        "test-vl",
-        "--vlm-retries",
-        "0",
-        "--out",
-        p(&out2),
-    ];
-    let fell = online(tmp.path(), "vlm", &flags);
+    let fell = online(
+        tmp.path(),
+        "vlm",
+        &[&model_at(&down.url)[..], &["--out", p(&out2)]].concat(),
+    );
     let reference = online(tmp.path(), "no-prior", &[]);
     assert!(down.hits() > 0);
     assert_eq!(fell["model"]["answers"], 0);
@@ -478,31 +476,28 @@ fn online_suite_runs_the_model_agent_beside_the_reference_agents() {
     let tmp = tempfile::tempdir().unwrap();
     let down = FakeModel::start(vec![Play::Status(500, "{}")]);
     let out = tmp.path().join("suite");
-    let r = json_of(&sage(&[
-        "eval",
-        "online-suite",
-        "--apps",
-        "1",
-        "--steps",
-        "150",
-        "--tasks",
-        "3",
-        "--max-steps",
-        "4",
-        "--bootstrap",
-        "0",
-        "--agents",
-        "no-prior,vlm",
-        "--vlm-url",
-        &down.url,
-        "--vlm-model",
-        "test-vl",
-        "--vlm-retries",
-        "0",
-        "--out",
-        p(&out),
-        "--json",
-    ]));
+    let r = sage_json(
+        &[
+            "eval",
+            "online-suite",
+            "--apps",
+            "1",
+            "--steps",
+            "150",
+            "--tasks",
+            "3",
+            "--max-steps",
+            "4",
+            "--bootstrap",
+            "0",
+            "--agents",
+            "no-prior,vlm",
+            "--out",
+            p(&out),
+            "--json",
+        ],
+        &model_at(&down.url),
+    );
     let pooled = r["pooled"].as_array().unwrap();
     assert_eq!(pooled.len(), 2, "{r}");
     assert_eq!(pooled[0]["agent"], "no-prior");
