@@ -76,12 +76,12 @@ impl AgentChoice {
     }
 
     /// Builds the agent for one online episode (no targets exist there); the model
-    /// agent needs `model`, built once for the run (see [`crate::vlm::online_agent`]).
+    /// agent needs `model`, built once for the run (see
+    /// [`crate::vlm::AgentVlmArgs::online_model`]).
     pub fn build_online(
         &self,
         model: Option<&Arc<crate::vlm::Vlm>>,
-        vlm: &crate::vlm::VlmArgs,
-        variant: sage_eval::PromptVariant,
+        vlm: &crate::vlm::AgentVlmArgs,
     ) -> anyhow::Result<Box<dyn Agent>> {
         match self {
             AgentChoice::Reference(ReferenceAgent::Oracle) => anyhow::bail!(
@@ -90,7 +90,7 @@ impl AgentChoice {
             AgentChoice::Reference(r) => Ok(r.build(&[])),
             AgentChoice::Vlm => {
                 let model = model.context("--agent vlm: no model was set up")?;
-                crate::vlm::online_agent(model, vlm, variant)
+                vlm.online_agent(model)
             }
         }
     }
@@ -102,13 +102,12 @@ impl AgentChoice {
         samples: &[TestSample],
         test: &Path,
         out: &Path,
-        vlm: &crate::vlm::VlmArgs,
-        variant: sage_eval::PromptVariant,
+        vlm: &crate::vlm::AgentVlmArgs,
     ) -> anyhow::Result<OfflineAgent> {
         match self {
             AgentChoice::Reference(r) => Ok((r.build(samples), None)),
             AgentChoice::Vlm => {
-                let (agent, model) = crate::vlm::offline_agent(vlm, variant, test, out)?;
+                let (agent, model) = vlm.offline_agent(test, out)?;
                 Ok((agent, Some(model)))
             }
         }
@@ -138,11 +137,7 @@ struct AgentArgs {
     #[arg(long, value_parser = parse_agent)]
     agent: AgentChoice,
     #[command(flatten)]
-    vlm: crate::vlm::VlmArgs,
-    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot
-    /// (the one its test set was built for). Read only with `--agent vlm`.
-    #[arg(long, default_value = "fullcot", value_parser = crate::vlm::parse_variant, value_name = "VARIANT")]
-    vlm_variant: sage_eval::PromptVariant,
+    vlm: crate::vlm::AgentVlmArgs,
     /// The test set, `DIR/test_samples.jsonl` (screens are read relative to DIR).
     #[arg(long)]
     test: PathBuf,
@@ -244,11 +239,7 @@ struct OnlineArgs {
     #[arg(long, value_parser = parse_agent)]
     agent: AgentChoice,
     #[command(flatten)]
-    vlm: crate::vlm::VlmArgs,
-    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot.
-    /// Read only with `--agent vlm`.
-    #[arg(long, default_value = "fullcot", value_parser = crate::vlm::parse_variant, value_name = "VARIANT")]
-    vlm_variant: sage_eval::PromptVariant,
+    vlm: crate::vlm::AgentVlmArgs,
     /// Also write the report into DIR (online.json, online.md); with `--agent vlm` the
     /// model's response cache and vlm_log.jsonl go there too (required then).
     #[arg(long, value_name = "DIR", required_if_eq("agent", "vlm"))]
@@ -273,15 +264,10 @@ struct OnlineArgs {
 fn run_online(a: &OnlineArgs) -> anyhow::Result<Outcome> {
     // The model (one for all episodes), then an agent that cannot act online fails
     // before any work.
-    let model = match (&a.agent, &a.out) {
-        (AgentChoice::Vlm, Some(out)) => Some(Arc::new(a.vlm.build_in(out, "--agent vlm")?)),
-        (AgentChoice::Vlm, None) => anyhow::bail!("--agent vlm needs --out DIR"),
-        _ => None,
-    };
-    drop(
-        a.agent
-            .build_online(model.as_ref(), &a.vlm, a.vlm_variant)?,
-    );
+    let model = a
+        .vlm
+        .online_model(a.agent == AgentChoice::Vlm, a.out.as_deref(), "--agent vlm")?;
+    drop(a.agent.build_online(model.as_ref(), &a.vlm)?);
     let app = std::sync::Arc::new(sage_explore::SimApp::load(&a.app)?);
     let graph_path = if a.graph.is_dir() {
         a.graph.join("graph.json")
@@ -313,7 +299,7 @@ fn run_online(a: &OnlineArgs) -> anyhow::Result<Outcome> {
     // `build_online` succeeded above and is deterministic in the choice.
     let mut make = || {
         agent
-            .build_online(model.as_ref(), &a.vlm, a.vlm_variant)
+            .build_online(model.as_ref(), &a.vlm)
             .unwrap_or_else(|_| ReferenceAgent::NoPrior.build(&[]))
     };
     let report = sage_eval::evaluate_online(
@@ -389,9 +375,7 @@ fn load_samples(test: &Path) -> anyhow::Result<Vec<TestSample>> {
 
 fn run_agent_cmd(a: &AgentArgs) -> anyhow::Result<Outcome> {
     let samples = load_samples(&a.test)?;
-    let (mut agent, model) =
-        a.agent
-            .build_offline(&samples, &a.test, &a.out, &a.vlm, a.vlm_variant)?;
+    let (mut agent, model) = a.agent.build_offline(&samples, &a.test, &a.out, &a.vlm)?;
     let bar = progress(samples.len() as u64, agent.name());
     let start = std::time::Instant::now();
     let preds = run_agent(agent.as_mut(), &samples, &dataset_dir(&a.test), |i| {

@@ -128,8 +128,8 @@ struct RunArgs {
     /// (default; rules on the XML) or `vlm` (a model through the --vlm-* flags groups the
     /// interactive elements; the heuristic answers for every screen the model cannot
     /// annotate). Recorded in the checkpoint, so --resume keeps it.
-    #[arg(long, value_enum)]
-    annotator: Option<AnnotatorKind>,
+    #[arg(long, value_name = "NAME", value_parser = ["heuristic", "vlm"])]
+    annotator: Option<String>,
     #[command(flatten)]
     vlm: crate::vlm::VlmArgs,
     /// SAGE region budgets `nav,func,homog,distract` (default 40,30,2,0).
@@ -185,15 +185,6 @@ struct FaultsArgs {
     /// Print the table as JSON.
     #[arg(long)]
     json: bool,
-}
-
-/// The region annotators `sage explore` can use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum AnnotatorKind {
-    /// Rules on the XML (sage_explore::HeuristicAnnotator).
-    Heuristic,
-    /// A model, with the heuristic as fallback.
-    Vlm,
 }
 
 fn parse_judge(s: &str) -> Result<String, String> {
@@ -410,13 +401,7 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         s.checkpoint_every = a.checkpoint_every;
         s.screenshots = a.screenshots;
         s.judge.clone_from(&a.judge);
-        s.annotator = a.annotator.map(|k| {
-            match k {
-                AnnotatorKind::Heuristic => "heuristic",
-                AnnotatorKind::Vlm => "vlm",
-            }
-            .to_string()
-        });
+        s.annotator.clone_from(&a.annotator);
         if let Some(b) = a.budgets {
             s.budgets = b;
         }

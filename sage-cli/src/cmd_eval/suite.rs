@@ -36,11 +36,7 @@ pub(super) struct OnlineSuiteArgs {
     #[arg(long, value_delimiter = ',', default_value = "blind-follow,gated")]
     agents: Vec<String>,
     #[command(flatten)]
-    vlm: crate::vlm::VlmArgs,
-    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot.
-    /// Read only with the vlm agent.
-    #[arg(long, default_value = "fullcot", value_parser = crate::vlm::parse_variant, value_name = "VARIANT")]
-    vlm_variant: sage_eval::PromptVariant,
+    vlm: crate::vlm::AgentVlmArgs,
     /// The model's response cache and vlm_log.jsonl (needed with the vlm agent).
     #[arg(long, value_name = "DIR")]
     out: Option<std::path::PathBuf>,
@@ -118,18 +114,14 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
     anyhow::ensure!(a.steps >= 1, "--steps must be at least 1");
     let agents = agents(&a.agents)?;
     // The model behind the vlm agent: one for every app and episode.
-    let model = if agents.contains(&AgentChoice::Vlm) {
-        let out = a
-            .out
-            .as_deref()
-            .context("--agents vlm needs --out DIR (the model's cache and log)")?;
-        Some(Arc::new(a.vlm.build_in(out, "--agents vlm")?))
-    } else {
-        None
-    };
+    let model = a.vlm.online_model(
+        agents.contains(&AgentChoice::Vlm),
+        a.out.as_deref(),
+        "--agents vlm",
+    )?;
     for agent in &agents {
         // Fail on an agent that cannot be built before any work.
-        drop(agent.build_online(model.as_ref(), &a.vlm, a.vlm_variant)?);
+        drop(agent.build_online(model.as_ref(), &a.vlm)?);
     }
     let start = Instant::now();
     let cfg = OnlineConfig {
@@ -171,7 +163,7 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
             // Built once above, so building again succeeds.
             let mut make = || {
                 agent
-                    .build_online(model.as_ref(), &a.vlm, a.vlm_variant)
+                    .build_online(model.as_ref(), &a.vlm)
                     .unwrap_or_else(|_| ReferenceAgent::NoPrior.build(&[]))
             };
             let report = match evaluate_online(

@@ -1,6 +1,7 @@
 //! The `--vlm-*` flags shared by the commands that can use a model.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
@@ -74,7 +75,7 @@ impl VlmArgs {
 
     /// The backend, its cache under `out` unless `--vlm-cache` says otherwise, and its
     /// run log at `out/vlm_log.jsonl`.
-    pub fn build(&self, out: &std::path::Path) -> anyhow::Result<Vlm> {
+    pub fn build(&self, out: &Path) -> anyhow::Result<Vlm> {
         let url = self
             .url()
             .context("no model endpoint: pass --vlm-url URL or set SAGE_VLM_URL")?;
@@ -104,72 +105,94 @@ impl VlmArgs {
             RunLog::to_file(&out.join("vlm_log.jsonl")),
         ))
     }
-}
 
-impl VlmArgs {
     /// The backend for a command that writes the file `out`: its cache and run log go
     /// into `out`'s folder (created when missing), unless `--vlm-cache` says otherwise.
     /// `flag` (such as `--teacher vlm`) names the choice in errors.
-    pub fn build_next_to(&self, out: &std::path::Path, flag: &str) -> anyhow::Result<Vlm> {
+    pub fn build_next_to(&self, out: &Path, flag: &str) -> anyhow::Result<Vlm> {
         let dir = out
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or_else(|| std::path::Path::new("."));
+            .unwrap_or_else(|| Path::new("."));
         self.build_in(dir, flag)
     }
 
     /// The backend for a command that writes into the folder `dir` (created when
     /// missing): its cache and run log go there, unless `--vlm-cache` says otherwise.
-    pub fn build_in(&self, dir: &std::path::Path, flag: &str) -> anyhow::Result<Vlm> {
+    pub fn build_in(&self, dir: &Path, flag: &str) -> anyhow::Result<Vlm> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         self.build(dir).context(flag.to_string())
     }
 }
 
-/// `sage eval agent --agent vlm`: the model agent for the test set `test`
-/// (`DIR/test_samples.jsonl`). The response cache and the run log (`vlm_log.jsonl`) go
-/// next to the predictions file `out` unless `--vlm-cache` says otherwise; the no-prior
-/// reference agent answers the steps the model cannot.
-pub fn offline_agent(
-    args: &VlmArgs,
-    variant: PromptVariant,
-    test: &std::path::Path,
-    out: &std::path::Path,
-) -> anyhow::Result<(Box<dyn Agent>, std::sync::Arc<Vlm>)> {
-    let parent = |p: &std::path::Path| {
-        p.parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .map_or_else(|| PathBuf::from("."), std::path::Path::to_path_buf)
-    };
-    let (dataset, out_dir) = (parent(test), parent(out));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let vlm = std::sync::Arc::new(args.build(&out_dir)?);
-    let agent = VlmAgent::new(
-        std::sync::Arc::clone(&vlm),
-        variant,
-        &dataset,
-        Box::new(NoPriorAgent),
-        args.vlm_prompts.as_deref(),
-    )?;
-    Ok((Box::new(agent), vlm))
+/// The flags of the model agent (`--agent vlm`): the backend's, and the prompt
+/// variant the model answers in.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AgentVlmArgs {
+    #[command(flatten)]
+    pub vlm: VlmArgs,
+    /// Prompt variant the model agent answers in: direct, nocot, fullcot or partcot
+    /// (offline, the one its test set was built for). Read only with the vlm agent.
+    #[arg(long, default_value = "fullcot", value_parser = parse_variant, value_name = "VARIANT")]
+    pub vlm_variant: PromptVariant,
 }
 
-/// `sage eval online --agent vlm`: the model agent of one episode (one per episode, all
-/// sharing `vlm`); the no-prior reference agent answers the steps the model cannot.
-pub fn online_agent(
-    vlm: &std::sync::Arc<Vlm>,
-    args: &VlmArgs,
-    variant: PromptVariant,
-) -> anyhow::Result<Box<dyn Agent>> {
-    // Online prompts carry the simulator's screenshot, not files of a dataset folder.
-    let agent = VlmAgent::new(
-        std::sync::Arc::clone(vlm),
-        variant,
-        std::path::Path::new("."),
-        Box::new(NoPriorAgent),
-        args.vlm_prompts.as_deref(),
-    )?;
-    Ok(Box::new(agent))
+impl AgentVlmArgs {
+    /// The backend of an online run when it uses the model agent (`used`), one for all
+    /// its episodes: cache and run log in `out`, which such a run must have. `flag`
+    /// (`--agent vlm`, `--agents vlm`) names the choice in errors.
+    pub fn online_model(
+        &self,
+        used: bool,
+        out: Option<&Path>,
+        flag: &str,
+    ) -> anyhow::Result<Option<Arc<Vlm>>> {
+        if !used {
+            return Ok(None);
+        }
+        let out =
+            out.with_context(|| format!("{flag} needs --out DIR (the model's cache and log)"))?;
+        Ok(Some(Arc::new(self.vlm.build_in(out, flag)?)))
+    }
+
+    /// `sage eval agent --agent vlm`: the model agent for the test set `test`
+    /// (`DIR/test_samples.jsonl`), and its backend. The response cache and the run log
+    /// (`vlm_log.jsonl`) go next to the predictions file `out` unless `--vlm-cache` says
+    /// otherwise; the no-prior reference agent answers the steps the model cannot.
+    pub fn offline_agent(
+        &self,
+        test: &Path,
+        out: &Path,
+    ) -> anyhow::Result<(Box<dyn Agent>, Arc<Vlm>)> {
+        let dataset = test
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or_else(|| Path::new("."));
+        let vlm = Arc::new(self.vlm.build_next_to(out, "--agent vlm")?);
+        let agent = VlmAgent::new(
+            Arc::clone(&vlm),
+            self.vlm_variant,
+            dataset,
+            Box::new(NoPriorAgent),
+            self.vlm.vlm_prompts.as_deref(),
+        )?;
+        Ok((Box::new(agent), vlm))
+    }
+
+    /// `sage eval online --agent vlm`: the model agent of one episode (one per episode,
+    /// all sharing `vlm`); the no-prior reference agent answers the steps the model
+    /// cannot.
+    pub fn online_agent(&self, vlm: &Arc<Vlm>) -> anyhow::Result<Box<dyn Agent>> {
+        // Online prompts carry the simulator's screenshot, not files of a dataset folder.
+        let agent = VlmAgent::new(
+            Arc::clone(vlm),
+            self.vlm_variant,
+            Path::new("."),
+            Box::new(NoPriorAgent),
+            self.vlm.vlm_prompts.as_deref(),
+        )?;
+        Ok(Box::new(agent))
+    }
 }
 
 #[cfg(test)]

@@ -16,6 +16,6 @@ mod seams;
 #[cfg(test)]
 mod tests;
 
-pub use args::{VlmArgs, offline_agent, online_agent, parse_variant};
+pub use args::{AgentVlmArgs, VlmArgs};
 pub use ask::Vlm;
 pub use seams::{VlmAnnotator, VlmDescriber, VlmJudge, VlmRephraser, VlmTeacher};

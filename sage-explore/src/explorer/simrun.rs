@@ -211,9 +211,7 @@ impl SimRunSettings {
         };
         Ok((config, judge))
     }
-}
 
-impl SimRunSettings {
     /// The region annotator of a run with these settings: the one `given` by the caller
     /// (a model's), else the one `annotator` names ([`HeuristicAnnotator`] when `None`).
     /// Simulated and adb runs both take it from here.
