@@ -293,6 +293,7 @@ fn collect_dumps(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 /// One worker's reusable state: the read buffer and the scanner's buffers.
 #[derive(Default)]
 struct ParseState {
+    /// Read buffer, zero-filled once and reused: a file is read into its front.
     buf: Vec<u8>,
     scanner: sage_graph::PathScanner,
 }
@@ -309,35 +310,66 @@ fn parse_file(p: &Path) -> Result<(String, ControlPathSet), String> {
     PARSE_STATE.with_borrow_mut(|st| parse_file_with(p, st))
 }
 
+/// Size the read buffer starts with: most dumps fit, so a file is one `read` and one
+/// more that finds its end.
+const READ_BUFFER: usize = 1 << 20;
+
+/// Reads all of `file` into the front of `buf` (growing it, zero-filled, when the file
+/// does not fit) and returns the length read; more than `limit` means "over the limit"
+/// (a file found larger than that is not read to its end).
+/// Plain `read` calls into the buffer: no `statx` for a size hint, and no reads in the
+/// small steps that `read_to_end` starts with when it has no hint.
+fn read_into(mut file: &std::fs::File, buf: &mut Vec<u8>, limit: usize) -> std::io::Result<usize> {
+    use std::io::Read as _;
+    if buf.len() < READ_BUFFER {
+        buf.resize(READ_BUFFER, 0);
+    }
+    let mut n = 0;
+    loop {
+        if n == buf.len() {
+            // A file larger than the buffer: its size says whether it is worth reading on
+            // (the count still bounds one that grows while it is read).
+            let too_big = n > limit
+                || file
+                    .metadata()
+                    .is_ok_and(|m| m.len() > u64::try_from(limit).unwrap_or(u64::MAX));
+            if too_big {
+                return Ok(limit + 1);
+            }
+            buf.resize((2 * n).min(limit + 1).max(n + 1), 0);
+        }
+        match file.read(&mut buf[n..]) {
+            Ok(0) => return Ok(n),
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 /// Reads and scans one dump into (package, P(s)), reusing `st`'s buffers.
 fn parse_file_with(p: &Path, st: &mut ParseState) -> Result<(String, ControlPathSet), String> {
-    use std::io::Read as _;
-    let limit = sage_graph::ParseLimits::default().max_bytes as u64;
-    let file = std::fs::File::open(p);
-    let len = file
-        .as_ref()
+    let limit = sage_graph::ParseLimits::default().max_bytes;
+    let read = std::fs::File::open(p)
         .ok()
-        .and_then(|f| f.metadata().ok())
-        .map(|m| m.len());
-    let (Ok(file), Some(len)) = (file, len.filter(|l| *l <= limit)) else {
+        .and_then(|f| read_into(&f, &mut st.buf, limit).ok());
+    let Some(len) = read.filter(|n| *n <= limit) else {
         // Unreadable or over the size limit: the full reader explains which.
+        st.buf = Vec::new();
         let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
         return Ok((screen.package().to_string(), screen.control_paths()));
     };
-    st.buf.clear();
-    st.buf.reserve(len as usize + 1);
-    // `take` keeps a file that grows while being read within the limit.
-    if let Err(e) = file.take(limit + 1).read_to_end(&mut st.buf) {
-        return Err(format!("{}: {e}", p.display()));
-    }
     // The file's name is needed only for an error message; borrowed when it is UTF-8.
     let origin = p.to_str().map_or_else(
         || std::borrow::Cow::Owned(p.display().to_string()),
         std::borrow::Cow::Borrowed,
     );
-    let out = st.scanner.scan(&st.buf, &origin).map_err(|e| e.to_string());
+    let out = st
+        .scanner
+        .scan(&st.buf[..len], &origin)
+        .map_err(|e| e.to_string());
     // A rare huge dump should not keep its buffer alive for the rest of the run.
-    if st.buf.capacity() > 8 << 20 {
+    if st.buf.len() > 8 << 20 {
         st.buf = Vec::new();
     }
     out
@@ -815,4 +847,62 @@ fn run_judge(a: &JudgeArgs) -> anyhow::Result<Outcome> {
         println!("phash judge: {}", verdict(same_phash));
     }
     Ok(Outcome::Ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{READ_BUFFER, read_into};
+    use std::io::Write as _;
+
+    /// A file of `len` bytes of a repeating pattern, opened for reading from its start.
+    fn file_of(len: usize) -> (std::fs::File, Vec<u8>) {
+        let bytes: Vec<u8> = (0..len).map(|i| (i % 251) as u8).collect();
+        let mut f = tempfile::NamedTempFile::new().unwrap();
+        f.write_all(&bytes).unwrap();
+        (f.reopen().unwrap(), bytes)
+    }
+
+    #[test]
+    fn read_into_reads_whole_files_around_the_buffer_size() {
+        let mut buf = Vec::new();
+        // Smaller, exactly as large as, and larger than the starting buffer; the buffer
+        // is reused, so a long file followed by a short one must not leak old bytes.
+        for len in [
+            0,
+            14_340,
+            READ_BUFFER,
+            READ_BUFFER + 1,
+            3 * READ_BUFFER + 7,
+            5,
+        ] {
+            let (f, bytes) = file_of(len);
+            let n = read_into(&f, &mut buf, 64 << 20).unwrap();
+            assert_eq!(n, len);
+            assert!(buf[..n] == bytes[..], "content of a {len}-byte file");
+        }
+    }
+
+    #[test]
+    fn read_into_stops_past_the_limit() {
+        let mut buf = Vec::new();
+        // Over the limit but within the first buffer: read, and reported as over.
+        let (f, _) = file_of(1000);
+        assert_eq!(read_into(&f, &mut buf, 999).unwrap(), 1000);
+        // Over the limit and larger than the buffer: its size stops the read.
+        let (f, _) = file_of(READ_BUFFER + 10);
+        assert_eq!(
+            read_into(&f, &mut buf, READ_BUFFER + 9).unwrap(),
+            READ_BUFFER + 10
+        );
+        assert_eq!(
+            buf.len(),
+            READ_BUFFER,
+            "the buffer did not grow for a file it skips"
+        );
+        // At the limit exactly: read whole.
+        let (f, bytes) = file_of(READ_BUFFER + 10);
+        let n = read_into(&f, &mut buf, READ_BUFFER + 10).unwrap();
+        assert_eq!(n, READ_BUFFER + 10);
+        assert!(buf[..n] == bytes[..]);
+    }
 }
