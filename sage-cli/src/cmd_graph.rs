@@ -353,21 +353,22 @@ fn parse_file_with(p: &Path, st: &mut ParseState) -> Result<(String, ControlPath
     let read = std::fs::File::open(p)
         .ok()
         .and_then(|f| read_into(&f, &mut st.buf, limit).ok());
-    let Some(len) = read.filter(|n| *n <= limit) else {
+    let out = match read.filter(|n| *n <= limit) {
+        Some(len) => {
+            // The file's name is needed only for an error message; borrowed when UTF-8.
+            let origin = p.to_str().map_or_else(
+                || std::borrow::Cow::Owned(p.display().to_string()),
+                std::borrow::Cow::Borrowed,
+            );
+            st.scanner
+                .scan(&st.buf[..len], &origin)
+                .map_err(|e| e.to_string())
+        }
         // Unreadable or over the size limit: the full reader explains which.
-        st.buf = Vec::new();
-        let screen = Screen::parse_file(p).map_err(|e| e.to_string())?;
-        return Ok((screen.package().to_string(), screen.control_paths()));
+        None => Screen::parse_file(p)
+            .map(|screen| (screen.package().to_string(), screen.control_paths()))
+            .map_err(|e| e.to_string()),
     };
-    // The file's name is needed only for an error message; borrowed when it is UTF-8.
-    let origin = p.to_str().map_or_else(
-        || std::borrow::Cow::Owned(p.display().to_string()),
-        std::borrow::Cow::Borrowed,
-    );
-    let out = st
-        .scanner
-        .scan(&st.buf[..len], &origin)
-        .map_err(|e| e.to_string());
     // A rare huge dump should not keep its buffer alive for the rest of the run.
     if st.buf.len() > 8 << 20 {
         st.buf = Vec::new();

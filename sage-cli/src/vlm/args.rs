@@ -110,11 +110,7 @@ impl VlmArgs {
     /// into `out`'s folder (created when missing), unless `--vlm-cache` says otherwise.
     /// `flag` (such as `--teacher vlm`) names the choice in errors.
     pub fn build_next_to(&self, out: &Path, flag: &str) -> anyhow::Result<Vlm> {
-        let dir = out
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or_else(|| Path::new("."));
-        self.build_in(dir, flag)
+        self.build_in(folder_of(out), flag)
     }
 
     /// The backend for a command that writes into the folder `dir` (created when
@@ -123,6 +119,13 @@ impl VlmArgs {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         self.build(dir).context(flag.to_string())
     }
+}
+
+/// The folder holding the file `path` (`.` for a bare file name).
+fn folder_of(path: &Path) -> &Path {
+    path.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or_else(|| Path::new("."))
 }
 
 /// The flags of the model agent (`--agent vlm`): the backend's, and the prompt
@@ -164,10 +167,7 @@ impl AgentVlmArgs {
         test: &Path,
         out: &Path,
     ) -> anyhow::Result<(Box<dyn Agent>, Arc<Vlm>)> {
-        let dataset = test
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or_else(|| Path::new("."));
+        let dataset = folder_of(test);
         let vlm = Arc::new(self.vlm.build_next_to(out, "--agent vlm")?);
         let agent = VlmAgent::new(
             Arc::clone(&vlm),
