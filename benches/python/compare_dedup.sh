@@ -28,11 +28,14 @@ run() {
     "$sage" graph corpus --from "$dumps" --out "$dir" --files 10000 --screens "$screens" >/dev/null
   fi
   sync
-  # Warm the page cache for both, then time each (best of 3).
-  cat "$dir"/*.xml > /dev/null
+  # Time each (best of REPEAT), the page cache warmed right before every run: some
+  # machines reclaim the pages of files not read for a few seconds (a VM's proactive
+  # reclaim), so one warm-up at the start would leave later runs reading from disk.
   local best_r=999999 best_p=999999 cpu_r=999999 cpu_p=999999
   for _ in $(seq "${REPEAT:-3}"); do
+    cat "$dir"/*.xml > /dev/null
     cpu "$work/$name.sage.cpu" "$sage" graph dedup --json "$dir" > "$work/$name.sage.json"
+    cat "$dir"/*.xml > /dev/null
     cpu "$work/$name.py.cpu" python3 "$here/benches/python/dedup_baseline.py" "$dir" > "$work/$name.py.json"
     best_r=$(python3 -c "import json;print(min($best_r, json.load(open('$work/$name.sage.json'))['seconds']))")
     best_p=$(python3 -c "import json;print(min($best_p, json.load(open('$work/$name.py.json'))['seconds']))")

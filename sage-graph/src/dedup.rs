@@ -59,9 +59,9 @@ impl Screenshot {
     /// A stable cache key: XXH3 of the bytes, or of the path for files.
     pub(crate) fn key(&self) -> u64 {
         match self {
-            Screenshot::Bytes(b) => xxhash_rust::xxh3::xxh3_64(b),
+            Screenshot::Bytes(b) => twox_hash::XxHash3_64::oneshot(b),
             Screenshot::File(p) => {
-                xxhash_rust::xxh3::xxh3_64_with_seed(p.to_string_lossy().as_bytes(), 1)
+                twox_hash::XxHash3_64::oneshot_with_seed(1, p.to_string_lossy().as_bytes())
             }
         }
     }

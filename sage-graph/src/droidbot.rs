@@ -650,7 +650,7 @@ fn state_str_of(id: ScreenId, node: &ScreenNode) -> String {
     for p in node.paths.ids() {
         bytes.extend_from_slice(&p.0.to_le_bytes());
     }
-    format!("{:032x}", xxhash_rust::xxh3::xxh3_128(&bytes))
+    format!("{:032x}", twox_hash::XxHash3_128::oneshot(&bytes))
 }
 
 fn views_of(screen: &Screen) -> Vec<Value> {

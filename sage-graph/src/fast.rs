@@ -11,7 +11,9 @@
 //! parser.
 
 use memchr::{memchr, memchr2, memchr3, memmem};
-use xxhash_rust::xxh3::Xxh3Default;
+use std::hash::Hasher as _;
+
+use twox_hash::XxHash3_64;
 
 use crate::error::Result;
 use crate::path::{ControlPathId, ControlPathSet};
@@ -46,18 +48,19 @@ pub struct PathScanner {
     /// Attribute names outside [`KNOWN`] on the current element, for the duplicate check.
     other_names: Vec<(u32, u32)>,
     hashes: PathHashes,
+    flag_runs: FlagRuns,
 }
 
 /// Paths longer than this many bytes are hashed from their parent's streaming XXH3 state
 /// (the same id as hashing the whole path), so that the cost of a deep node is that of
 /// its own segment, not of its whole path again.
-const STREAM_FROM: usize = 512;
+const STREAM_FROM: usize = 4096;
 
 /// Streaming XXH3 states of the paths of the open elements, by stack level, kept only for
 /// long paths; `None` where none is kept.
 #[derive(Default)]
 struct PathHashes {
-    states: Vec<Option<Xxh3Default>>,
+    states: Vec<Option<XxHash3_64>>,
 }
 
 impl std::fmt::Debug for PathHashes {
@@ -83,7 +86,7 @@ impl PathHashes {
     /// when `keep`.
     fn hash_long(&mut self, level: usize, canonical: &[u8], parent_len: usize, keep: bool) -> u64 {
         let Some(up) = level.checked_sub(1) else {
-            return xxhash_rust::xxh3::xxh3_64(canonical);
+            return XxHash3_64::oneshot(canonical);
         };
         if self.states.len() <= level {
             self.states.resize_with(level + 1, || None);
@@ -91,14 +94,14 @@ impl PathHashes {
         let mut h = if let Some(parent) = &self.states[up] {
             parent.clone()
         } else {
-            let mut parent = Xxh3Default::new();
-            parent.update(&canonical[..parent_len]);
+            let mut parent = XxHash3_64::new();
+            parent.write(&canonical[..parent_len]);
             let h = parent.clone();
             self.states[up] = Some(parent);
             h
         };
-        h.update(&canonical[parent_len..]);
-        let id = h.digest();
+        h.write(&canonical[parent_len..]);
+        let id = h.finish();
         self.states[level] = keep.then_some(h);
         id
     }
@@ -206,6 +209,23 @@ impl PathScanner {
             let mut j = ne;
             let self_closing;
             loop {
+                // uiautomator's ten flags, in its order: each ` name="false"` or
+                // ` name="true"` as one masked comparison, with the bookkeeping once for
+                // the whole run.
+                if guess == FIRST_FLAG {
+                    let (n, end) = self.flag_runs.run_at(b, j);
+                    if n > 0 {
+                        let bits = ((1u64 << n) - 1) << FIRST_FLAG;
+                        count += n;
+                        if seen & bits != 0 || count > limits.max_attributes {
+                            return None;
+                        }
+                        seen |= bits;
+                        guess = FIRST_FLAG + n;
+                        j = end;
+                        continue;
+                    }
+                }
                 // Usually one space, the name uiautomator writes next and `="`: a few
                 // masked word comparisons, not a scan.
                 let (an, ae, k, q) = match PATTERNS.get(guess) {
@@ -329,7 +349,7 @@ impl PathScanner {
             let level = self.stack.len();
             let id = if self.canonical.len() <= STREAM_FROM {
                 self.hashes.forget(level);
-                xxhash_rust::xxh3::xxh3_64(&self.canonical)
+                XxHash3_64::oneshot(&self.canonical)
             } else {
                 self.hashes
                     .hash_long(level, &self.canonical, parent_len, !self_closing)
@@ -451,6 +471,29 @@ impl NamePattern {
         p
     }
 
+    /// ` name="value"` (one space first, double quotes).
+    const fn with_value(name: &[u8], value: &[u8]) -> Self {
+        let base = NamePattern::new(name);
+        let mut p = NamePattern {
+            words: base.words,
+            masks: base.masks,
+            len: base.len + value.len() + 1,
+        };
+        assert!(p.len <= 32, "a pattern is at most four words");
+        let mut i = base.len;
+        while i < p.len {
+            let c = if i < base.len + value.len() {
+                value[i - base.len]
+            } else {
+                b'"'
+            };
+            p.words[i / 8] |= (c as u64) << (8 * (i % 8));
+            p.masks[i / 8] |= 0xff << (8 * (i % 8));
+            i += 1;
+        }
+        p
+    }
+
     /// The `i`-th byte of ` name="`.
     fn byte(&self, i: usize) -> u8 {
         (self.words[i / 8] >> (8 * (i % 8))) as u8
@@ -491,6 +534,95 @@ static PATTERNS: [NamePattern; 32] = {
     }
     out
 };
+
+/// Position in [`KNOWN`] of the first of the ten flags uiautomator writes in a row
+/// (`checkable` .. `selected`).
+const FIRST_FLAG: usize = 6;
+const FLAGS: usize = 10;
+
+/// ` name="false"` and ` name="true"` of each of the ten flags.
+static FLAG_VALUES: [[NamePattern; 2]; FLAGS] = {
+    let empty = NamePattern {
+        words: [0; 4],
+        masks: [0; 4],
+        len: 0,
+    };
+    let mut out = [[empty; 2]; FLAGS];
+    let mut i = 0;
+    while i < FLAGS {
+        out[i] = [
+            NamePattern::with_value(KNOWN[FIRST_FLAG + i], b"false"),
+            NamePattern::with_value(KNOWN[FIRST_FLAG + i], b"true"),
+        ];
+        // `flag_run` compares three words.
+        assert!(out[i][0].len <= 24 && out[i][1].len <= 24);
+        i += 1;
+    }
+    out
+};
+
+/// How many of the ten flags follow at `j` in uiautomator's order, each written
+/// ` name="false"` or ` name="true"`, and the position after the last of them.
+#[inline]
+fn flag_run(b: &[u8], mut j: usize) -> (usize, usize) {
+    let mut n = 0;
+    while n < FLAGS {
+        let [f, t] = &FLAG_VALUES[n];
+        let len = if let Some(c) = b.get(j..j + 24) {
+            // Every flag pattern fits in three words: load them once for both values.
+            let w = [word_at(c, 0), word_at(c, 8), word_at(c, 16)];
+            let differs = |p: &NamePattern| {
+                (0..3).fold(0, |d, k| d | ((w[k] ^ p.words[k]) & p.masks[k])) != 0
+            };
+            if !differs(f) {
+                f.len
+            } else if !differs(t) {
+                t.len
+            } else {
+                break;
+            }
+        } else if f.matches_at(b, j) {
+            f.len
+        } else if t.matches_at(b, j) {
+            t.len
+        } else {
+            break;
+        };
+        j += len;
+        n += 1;
+    }
+    (n, j)
+}
+
+/// The two complete runs of the ten flags met last (most recent first), as bytes: most
+/// nodes repeat one of them exactly, and one comparison of the bytes then stands for
+/// the ten.
+#[derive(Debug, Default)]
+struct FlagRuns {
+    recent: [Vec<u8>; 2],
+}
+
+impl FlagRuns {
+    /// [`flag_run`] at `j`, answered by a remembered run when the text repeats one.
+    fn run_at(&mut self, b: &[u8], j: usize) -> (usize, usize) {
+        let rest = &b[j..];
+        for slot in 0..2 {
+            let run = &self.recent[slot];
+            if !run.is_empty() && rest.starts_with(run) {
+                let end = j + run.len();
+                self.recent.swap(0, slot);
+                return (FLAGS, end);
+            }
+        }
+        let (n, end) = flag_run(b, j);
+        if n == FLAGS {
+            self.recent.swap(0, 1);
+            self.recent[0].clear();
+            self.recent[0].extend_from_slice(&b[j..end]);
+        }
+        (n, end)
+    }
+}
 
 /// The eight bytes at `at` as a little-endian word (`at + 8 <= b.len()`).
 #[inline]
@@ -952,6 +1084,134 @@ mod tests {
         }
     }
 
+    /// The ten flags as uiautomator writes them, and every way a run of them can stop
+    /// being that: a duplicate (inside the run or after it), another order, single
+    /// quotes, other values, spacing, a flag missing, and a run ending where the word
+    /// loads would pass the end of the text.
+    #[test]
+    fn flag_runs_agree_with_the_full_parser() {
+        let flags = [
+            "checkable",
+            "checked",
+            "clickable",
+            "enabled",
+            "focusable",
+            "focused",
+            "scrollable",
+            "long-clickable",
+            "password",
+            "selected",
+        ];
+        let attrs = |vals: &[&str]| -> Vec<String> {
+            flags
+                .iter()
+                .zip(vals)
+                .map(|(f, v)| format!(" {f}={v}"))
+                .collect()
+        };
+        let run = |vals: &[&str]| attrs(vals).concat();
+        let plain = [r#""false""#; 10];
+        let mut variants: Vec<String> = vec![run(&plain)];
+        for i in 0..10 {
+            for v in [
+                r#""true""#,
+                "'false'",
+                r#""False""#,
+                r#""1""#,
+                r#""""#,
+                r#""falsey""#,
+            ] {
+                let mut vals = plain;
+                vals[i] = v;
+                variants.push(run(&vals));
+            }
+            // Flag i twice, directly and at the end of the run.
+            let r = run(&plain);
+            variants.push(format!("{r} {}=\"true\"", flags[i]));
+            let mut twice = attrs(&plain);
+            twice.insert(i + 1, format!(" {}=\"true\"", flags[i]));
+            variants.push(twice.concat());
+            // Flag i left out, or moved to the front.
+            let mut missing = attrs(&plain);
+            let moved = missing.remove(i);
+            variants.push(missing.concat());
+            missing.insert(0, moved);
+            variants.push(missing.concat());
+        }
+        variants.push(run(&plain).replace(" checked=", "  checked="));
+        variants.push(run(&plain).replace(" focused=", "\tfocused="));
+        variants.push(run(&plain).replace("=\"false\" focusable", "=\"false\"focusable"));
+        // One scanner for all documents too: the runs it remembers from one document
+        // must not change its answer on the next.
+        let mut reused = PathScanner::new();
+        for flags_text in &variants {
+            for tail in [r#" bounds="[0,0][1,1]"/></hierarchy>"#, "/></hierarchy>"] {
+                // Also with one flag before the run, which the run then repeats.
+                for head in ["", r#" checked="true""#, r#" selected="false""#] {
+                    let doc = format!(
+                        r#"<hierarchy><node class="A" package="p"{head} content-desc="d"{flags_text}{tail}"#
+                    );
+                    let want = full(doc.as_bytes());
+                    assert_eq!(fast(doc.as_bytes()), want, "{doc}");
+                    let again = reused.scan(doc.as_bytes(), "t").map_err(|e| e.to_string());
+                    assert_eq!(again, want, "{doc}");
+                    // Behind a node with the plain run, which the scanner then remembers.
+                    let doc = format!(
+                        r#"<hierarchy><node class="Z" package="p" content-desc=""{}/><node class="A" package="p"{head} content-desc="d"{flags_text}{tail}"#,
+                        run(&plain)
+                    );
+                    let want = full(doc.as_bytes());
+                    let again = reused.scan(doc.as_bytes(), "t").map_err(|e| e.to_string());
+                    assert_eq!(again, want, "{doc}");
+                    // Where the document is good, the fast path answers it itself (a
+                    // wrong turn in the scan would otherwise hide behind the full parser).
+                    if let Ok(want) = want {
+                        let got = reused.fast(doc.as_bytes(), &ParseLimits::default());
+                        assert_eq!(got, Some(want), "{doc}");
+                    }
+                }
+            }
+            // The run cut short at every byte near its end: the last words are read
+            // byte by byte there.
+            let doc =
+                format!(r#"<hierarchy><node class="A" package="p" content-desc="d"{flags_text}"#);
+            for cut in doc.len().saturating_sub(40)..=doc.len() {
+                let d = &doc.as_bytes()[..cut];
+                assert_eq!(fast(d), full(d), "{}", String::from_utf8_lossy(d));
+            }
+        }
+        // The plain run is taken by the fast path itself.
+        let doc = format!(
+            r#"<hierarchy><node class="A" package="p" content-desc=""{}/></hierarchy>"#,
+            run(&plain)
+        );
+        assert!(
+            PathScanner::new()
+                .fast(doc.as_bytes(), &ParseLimits::default())
+                .is_some()
+        );
+    }
+
+    #[test]
+    fn flag_patterns_match_exactly_space_name_eq_value() {
+        for (i, [f, t]) in FLAG_VALUES.iter().enumerate() {
+            let name = String::from_utf8_lossy(KNOWN[FIRST_FLAG + i]);
+            for (p, value) in [(f, "false"), (t, "true")] {
+                let exact = format!(" {name}=\"{value}\"");
+                assert_eq!(p.len, exact.len(), "{exact}");
+                let long = format!("{exact} and more text for the word loads");
+                assert!(p.matches_at(long.as_bytes(), 0), "{exact}");
+                assert!(p.matches_at(exact.as_bytes(), 0), "{exact}");
+                assert!(!p.matches_at(&exact.as_bytes()[..exact.len() - 1], 0));
+                for k in 0..exact.len() {
+                    let mut bad = long.clone().into_bytes();
+                    bad[k] ^= 0x20;
+                    assert!(!p.matches_at(&bad, 0), "{exact} at {k}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn plain_bounds_accepts_only_what_bounds_parse_accepts() {
         for v in [
@@ -976,7 +1236,7 @@ mod tests {
     /// Dump-shaped documents with a random byte changed, inserted or removed: the fast
     /// scan either declines (and the full parser answers) or agrees with it.
     fn arb_doc() -> impl Strategy<Value = Vec<u8>> {
-        let base = br#"<?xml version='1.0' encoding='UTF-8' standalone='yes' ?><hierarchy rotation="0"><node index="0" text="a &amp; b" resource-id="p:id/root" class="android.widget.FrameLayout" package="p" bounds="[0,0][1080,1920]"><node index="0" text="" resource-id="" class="android.widget.TextView" package="p" content-desc="x" bounds="[0,0][10,10]" /><node class="B" package="q"><node class="C"/></node></node></hierarchy>"#;
+        let base = br#"<?xml version='1.0' encoding='UTF-8' standalone='yes' ?><hierarchy rotation="0"><node index="0" text="a &amp; b" resource-id="p:id/root" class="android.widget.FrameLayout" package="p" content-desc="" checkable="false" checked="false" clickable="true" enabled="true" focusable="true" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,0][1080,1920]"><node index="0" text="" resource-id="" class="android.widget.TextView" package="p" content-desc="x" bounds="[0,0][10,10]" /><node class="B" package="q"><node class="C"/></node></node></hierarchy>"#;
         let n = base.len();
         (
             prop::collection::vec((0..n, 0u8..3, any::<u8>()), 0..4),

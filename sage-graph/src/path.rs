@@ -16,7 +16,7 @@ pub struct ControlPathId(pub u64);
 impl ControlPathId {
     /// The id of a canonical path string.
     pub fn of_canonical(canonical: &str) -> Self {
-        ControlPathId(xxhash_rust::xxh3::xxh3_64(canonical.as_bytes()))
+        ControlPathId(twox_hash::XxHash3_64::oneshot(canonical.as_bytes()))
     }
 }
 

@@ -560,7 +560,7 @@ impl Screen {
                 text.push('\u{1f}');
             }
         }
-        Some(xxhash_rust::xxh3::xxh3_64(text.as_bytes()))
+        Some(twox_hash::XxHash3_64::oneshot(text.as_bytes()))
     }
 
     /// Canonical control path string of every node, in node order.

@@ -446,7 +446,7 @@ mod tests {
     fn finds_every_key_through_growth() {
         let mut m = ShardedMap::default();
         let keys: Vec<u64> = (0..50_000u64)
-            .map(|i| xxhash_rust::xxh3::xxh3_64(&i.to_le_bytes()))
+            .map(|i| twox_hash::XxHash3_64::oneshot(&i.to_le_bytes()))
             .chain([0])
             .collect();
         for (i, k) in keys.iter().enumerate() {

@@ -2,6 +2,7 @@
 
 use std::collections::HashSet;
 use std::fmt::Write as _;
+use std::hash::Hasher as _;
 use std::sync::Arc;
 
 use petgraph::graph::EdgeIndex;
@@ -27,10 +28,10 @@ pub const MIXTURE_SLOT: u8 = 6;
 /// `prior_id`, a zero byte and `k`, keyed by the run seed. Outputs therefore depend only
 /// on these three values, never on thread count or iteration order.
 pub fn rng_for(run_seed: u64, prior_id: &str, k: u8) -> ChaCha8Rng {
-    let mut h = xxhash_rust::xxh3::Xxh3::with_seed(run_seed);
-    h.update(prior_id.as_bytes());
-    h.update(&[0, k]);
-    ChaCha8Rng::seed_from_u64(h.digest())
+    let mut h = twox_hash::XxHash3_64::with_seed(run_seed);
+    h.write(prior_id.as_bytes());
+    h.write(&[0, k]);
+    ChaCha8Rng::seed_from_u64(h.finish())
 }
 
 /// Knobs of the operators.
