@@ -632,19 +632,6 @@ fn word_at(b: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(w)
 }
 
-/// Each byte of `x` that is zero as `0x80`, every other byte as `0` (exact: no carries
-/// cross bytes).
-#[inline]
-fn zero_bytes(x: u64) -> u64 {
-    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
-    !(((x & LOW7) + LOW7) | x | LOW7)
-}
-
-/// `c` in every byte of a word.
-const fn splat(c: u8) -> u64 {
-    0x0101_0101_0101_0101 * c as u64
-}
-
 /// The end of the plain name starting at `s` (`[A-Za-z_][A-Za-z0-9._-]*`); `None` when
 /// there is none. Names with `:` (namespaces) or non-ASCII letters are not plain.
 fn name_end(b: &[u8], s: usize) -> Option<usize> {
@@ -669,54 +656,85 @@ fn name_end(b: &[u8], s: usize) -> Option<usize> {
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn value_end(b: &[u8], vs: usize, q: u8) -> Option<(usize, bool)> {
-    // Most values are short ("false", "0", ""): the first eight bytes in a register (the
-    // first quote, `<` or `&`) beat the vector search's set-up. Inlined; the rest is not.
-    if vs + 8 > b.len() {
-        return value_end_rest(b, vs, q);
-    }
-    let w = word_at(b, vs);
-    // The ten boolean attributes of every node: one comparison each.
-    const FALSE_Q: u64 = u64::from_le_bytes(*b"false\"\0\0");
-    const TRUE_Q: u64 = u64::from_le_bytes(*b"true\"\0\0\0");
-    if q == b'"' {
-        if w & 0xffff_ffff_ffff == FALSE_Q {
-            return Some((vs + 5, false));
+    // Most values end within sixteen bytes and have no entity: one vector comparison,
+    // inlined; the rest is not.
+    if let Some(chunk) = b.get(vs..vs + 16) {
+        let m = Hits16::new(q).mask(chunk.try_into().unwrap_or(&[0; 16]));
+        if m == 0 {
+            return value_end_rest(b, vs + 16, q);
         }
-        if w & 0xff_ffff_ffff == TRUE_Q {
-            return Some((vs + 4, false));
+        let at = vs + m.trailing_zeros() as usize;
+        if b[at] == q {
+            return Some((at, false));
+        }
+        return value_end_rest(b, at, q);
+    }
+    value_end_rest(b, vs, q)
+}
+
+/// Where `q`, `<` or `&` are in sixteen bytes: a bit each (SSE2 comparisons on x86-64,
+/// the same answer byte by byte elsewhere).
+struct Hits16 {
+    #[cfg(not(target_arch = "x86_64"))]
+    q: u8,
+    #[cfg(target_arch = "x86_64")]
+    splats: [safe_arch::m128i; 3],
+}
+
+impl Hits16 {
+    #[inline]
+    fn new(q: u8) -> Self {
+        Hits16 {
+            #[cfg(not(target_arch = "x86_64"))]
+            q,
+            #[cfg(target_arch = "x86_64")]
+            splats: [q, b'<', b'&'].map(|c| safe_arch::set_splat_i8_m128i(c as i8)),
         }
     }
-    let m = zero_bytes(w ^ splat(q)) | zero_bytes(w ^ splat(b'<')) | zero_bytes(w ^ splat(b'&'));
-    if m == 0 {
-        return value_end_rest(b, vs + 8, q);
+
+    #[inline]
+    #[cfg(target_arch = "x86_64")]
+    fn mask(&self, chunk: &[u8; 16]) -> u32 {
+        use safe_arch::{
+            bitor_m128i, cmp_eq_mask_i8_m128i, load_unaligned_m128i, move_mask_i8_m128i,
+        };
+        let v = load_unaligned_m128i(chunk);
+        let [a, b, c] = self.splats.map(|s| cmp_eq_mask_i8_m128i(v, s));
+        move_mask_i8_m128i(bitor_m128i(bitor_m128i(a, b), c)) as u32
     }
-    let at = vs + (m.trailing_zeros() / 8) as usize;
-    if b[at] == q {
-        return Some((at, false));
+
+    #[inline]
+    #[cfg(not(target_arch = "x86_64"))]
+    fn mask(&self, chunk: &[u8; 16]) -> u32 {
+        chunk.iter().enumerate().fold(0, |m, (i, &c)| {
+            m | u32::from((c == self.q) | (c == b'<') | (c == b'&')) << i
+        })
     }
-    value_end_rest(b, at, q)
 }
 
 /// [`value_end`] from `k`, where no quote `q`, `<` or `&` of the value came before.
 #[inline(never)]
 fn value_end_rest(b: &[u8], mut k: usize, q: u8) -> Option<(usize, bool)> {
     let mut amp = false;
-    let (sq, slt, samp) = (splat(q), splat(b'<'), splat(b'&'));
-    for _ in 0..3 {
-        if k + 8 > b.len() {
-            break;
-        }
-        let w = word_at(b, k);
-        let m = zero_bytes(w ^ sq) | zero_bytes(w ^ slt) | zero_bytes(w ^ samp);
+    // Sixteen bytes a step, compared in a form the compiler turns into vector
+    // comparisons: a byte of 0xff where `q`, `<` or `&` is, the first of them found
+    // from the trailing zeros.
+    let hits = Hits16::new(q);
+    while let Some(chunk) = b.get(k..k + 16) {
+        let m = hits.mask(chunk.try_into().unwrap_or(&[0; 16]));
         if m != 0 {
-            let at = k + (m.trailing_zeros() / 8) as usize;
+            let at = k + m.trailing_zeros() as usize;
             if b[at] == q {
-                return Some((at, false));
+                return Some((at, amp));
             }
-            k = at; // `<` or `&`: the loop below decides
-            break;
+            if b[at] == b'<' {
+                return None;
+            }
+            amp = true;
+            k = at + entity_len(&b[at..])?;
+            continue;
         }
-        k += 8;
+        k += 16;
     }
     loop {
         let at = k + memchr3(q, b'<', b'&', b.get(k..)?)?;
