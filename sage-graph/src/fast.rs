@@ -179,7 +179,7 @@ impl PathScanner {
             }
             match b.get(lt + 1) {
                 Some(b'/') => {
-                    let ne = name_end(b, lt + 2)?;
+                    let ne = tag_name_end(b, lt + 2)?;
                     let mut j = ne;
                     while j < b.len() && b[j].is_ascii_whitespace() {
                         j += 1;
@@ -199,7 +199,7 @@ impl PathScanner {
             }
             // A start tag: name, then attributes up to `>` or `/>`.
             let ns = lt + 1;
-            let ne = name_end(b, ns)?;
+            let ne = tag_name_end(b, ns)?;
             let (mut class_v, mut rid_v, mut package_v, mut bounds_v) = (None, None, None, None);
             let (mut amp_class, mut amp_rid, mut amp_package) = (false, false, false);
             let mut guess = 0usize;
@@ -281,7 +281,7 @@ impl PathScanner {
                         CLASS => (class_v, amp_class) = (Some(v), has_amp),
                         RESOURCE_ID => (rid_v, amp_rid) = (Some(v), has_amp),
                         PACKAGE => (package_v, amp_package) = (Some(v), has_amp),
-                        BOUNDS => bounds_v = Some(v),
+                        BOUNDS => bounds_v = Some((vs, ve)),
                         _ => {}
                     }
                 } else {
@@ -319,9 +319,9 @@ impl PathScanner {
             {
                 return None;
             }
-            if let Some(bv) = bounds_v {
-                if !plain_bounds(bv) {
-                    Bounds::parse(std::str::from_utf8(bv).ok()?)?;
+            if let Some((vs, ve)) = bounds_v {
+                if !plain_bounds_at(b, vs, ve) {
+                    Bounds::parse(std::str::from_utf8(&b[vs..ve]).ok()?)?;
                 }
             }
             let class = match class_v {
@@ -632,6 +632,18 @@ fn word_at(b: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(w)
 }
 
+/// [`name_end`] for a tag name, with uiautomator's `node` (followed by a space, `>` or
+/// `/`) recognised at once.
+#[inline]
+fn tag_name_end(b: &[u8], s: usize) -> Option<usize> {
+    if let Some(t) = b.get(s..s + 5) {
+        if t[..4] == *b"node" && matches!(t[4], b' ' | b'>' | b'/') {
+            return Some(s + 4);
+        }
+    }
+    name_end(b, s)
+}
+
 /// The end of the plain name starting at `s` (`[A-Za-z_][A-Za-z0-9._-]*`); `None` when
 /// there is none. Names with `:` (namespaces) or non-ASCII letters are not plain.
 fn name_end(b: &[u8], s: usize) -> Option<usize> {
@@ -842,6 +854,79 @@ fn scan_chars(b: &[u8]) -> (bool, bool) {
     (false, any_ws)
 }
 
+/// [`plain_bounds`] of `b[vs..ve]`, with a bit per digit from SSE2 comparisons when the
+/// value is at most 32 bytes and 32 bytes of `b` follow `vs`: then only the few
+/// non-digits are looked at one by one.
+#[inline]
+fn plain_bounds_at(b: &[u8], vs: usize, ve: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(chunk) = b.get(vs..vs + 32).filter(|_| ve - vs <= 32) {
+        use safe_arch::{
+            bitand_m128i, cmp_gt_mask_i8_m128i, cmp_lt_mask_i8_m128i, load_unaligned_m128i,
+            move_mask_i8_m128i, set_splat_i8_m128i,
+        };
+        let (below, above) = (
+            set_splat_i8_m128i(b'0' as i8 - 1),
+            set_splat_i8_m128i(b'9' as i8 + 1),
+        );
+        let digits = |half: &[u8]| {
+            let v = load_unaligned_m128i(half.try_into().unwrap_or(&[0; 16]));
+            let d = bitand_m128i(
+                cmp_gt_mask_i8_m128i(v, below),
+                cmp_lt_mask_i8_m128i(v, above),
+            );
+            move_mask_i8_m128i(d) as u32
+        };
+        let len = ve - vs;
+        let in_value = u32::MAX.checked_shr(32 - len as u32).unwrap_or(0);
+        let others = !(digits(&chunk[..16]) | digits(&chunk[16..]) << 16) & in_value;
+        return bounds_shape(&chunk[..len], others);
+    }
+    plain_bounds(&b[vs..ve])
+}
+
+/// Whether `v` (at most 32 bytes) is `[l,t][r,b]` as [`plain_bounds`] reads it, given
+/// `others`, a bit for each byte of `v` that is not an ASCII digit.
+fn bounds_shape(v: &[u8], mut others: u32) -> bool {
+    // The next non-digit, taken off `others`.
+    let mut next = || -> Option<usize> {
+        if others == 0 {
+            return None;
+        }
+        let p = others.trailing_zeros() as usize;
+        others &= others - 1;
+        Some(p)
+    };
+    if next() != Some(0) || v.first() != Some(&b'[') {
+        return false;
+    }
+    let mut start = 1;
+    for (i, sep) in [b',', b']', b',', b']'].into_iter().enumerate() {
+        let Some(mut p) = next() else {
+            return false;
+        };
+        if p == start && v[p] == b'-' {
+            start += 1;
+            let Some(q) = next() else {
+                return false;
+            };
+            p = q;
+        }
+        if p == start || p - start > 9 || v[p] != sep {
+            return false;
+        }
+        start = p + 1;
+        if i == 1 {
+            // The first `]` is followed by the second `[`.
+            if next() != Some(start) || v[start] != b'[' {
+                return false;
+            }
+            start += 1;
+        }
+    }
+    start == v.len() && next().is_none()
+}
+
 /// Whether `v` is `[l,t][r,b]` with plain decimal integers of at most 9 digits (so
 /// [`Bounds::parse`] accepts it); other forms are checked by `Bounds::parse` itself.
 fn plain_bounds(v: &[u8]) -> bool {
@@ -872,6 +957,11 @@ fn plain_bounds(v: &[u8]) -> bool {
 /// optional UTF-8 `encoding` and yes/no `standalone`, either quotes); `None` for anything
 /// else, which the full parser judges.
 fn xml_declaration_len(b: &[u8]) -> Option<usize> {
+    // The one `uiautomator dump` writes, at once.
+    const UIAUTOMATOR: &[u8] = b"<?xml version='1.0' encoding='UTF-8' standalone='yes' ?>";
+    if b.starts_with(UIAUTOMATOR) {
+        return Some(UIAUTOMATOR.len());
+    }
     let end = memmem::find(b, b"?>")?;
     let body = std::str::from_utf8(&b[..end])
         .ok()?
@@ -1227,6 +1317,63 @@ mod tests {
                     assert!(!p.matches_at(&bad, 0), "{exact} at {k}");
                 }
             }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 4000, ..ProptestConfig::default() })]
+        /// The vector form of the bounds check says exactly what the plain one says, on
+        /// values near the bounds shape, of every length up to and past 32 bytes, with
+        /// text after them or at the very end of the input.
+        #[test]
+        fn bounds_by_vector_equal_plain_bounds(
+            v in prop::collection::vec(prop_oneof![6 => b'0'..=b'9', 1 => Just(b'['), 1 => Just(b']'), 1 => Just(b','), 1 => Just(b'-'), 1 => any::<u8>()], 0..40),
+            shaped in any::<bool>(),
+            after in 0usize..40,
+        ) {
+            let v = if shaped {
+                // Digits dealt into the shape, so that plain bounds are common.
+                let d: Vec<String> = v.chunks(3).take(4).map(|c| c.iter().map(|x| char::from(b'0' + x % 10)).collect()).collect();
+                let d: Vec<&str> = (0..4).map(|i| d.get(i).map_or("", String::as_str)).collect();
+                format!("[{},{}][{},{}]", d[0], d[1], d[2], d[3]).into_bytes()
+            } else {
+                v
+            };
+            let mut text = b"x=\"".to_vec();
+            text.extend_from_slice(&v);
+            text.push(b'"');
+            text.extend(std::iter::repeat_n(b' ', after));
+            prop_assert_eq!(plain_bounds_at(&text, 3, 3 + v.len()), plain_bounds(&v), "{:?}", String::from_utf8_lossy(&v));
+        }
+    }
+
+    #[test]
+    fn bounds_by_vector_on_edge_cases() {
+        for v in [
+            "[0,0][1080,1920]",
+            "[-5,3][7,-8]",
+            "[0,0][1,1][",
+            "[0,0][1,1]5",
+            "[0,0][1,1]12",
+            "[0,0][1,1]]",
+            "[0,0]][1,1]",
+            "[0,0][1,1",
+            "[1,2]",
+            "[--1,0][1,1]",
+            "[-,0][1,1]",
+            "[123456789,0][1,1]",
+            "[1234567890,0][1,1]",
+            "[123456789,123456789][12345678,1]",
+            "",
+            "[",
+        ] {
+            let mut text = format!("x=\"{v}\"").into_bytes();
+            text.extend_from_slice(&[b' '; 40]);
+            assert_eq!(
+                plain_bounds_at(&text, 3, 3 + v.len()),
+                plain_bounds(v.as_bytes()),
+                "{v}"
+            );
         }
     }
 
