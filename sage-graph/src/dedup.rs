@@ -686,8 +686,14 @@ impl DedupIndex {
         }
         for e in cands {
             let entry = &self.entries[e as usize];
-            let inter = intersect_sorted(q, &entry.ranks);
             let m = entry.ranks.len();
+            // J >= tau needs |x ∩ y| >= tau (n + m) / (1 + tau): a shade less here, so
+            // that rounding cannot drop a pair the exact check below would keep, and the
+            // merge stops as soon as that many shared paths are out of reach.
+            let need = (self.tau * (n + m) as f64 / (1.0 + self.tau) - 1e-6).floor();
+            let Some(inter) = intersect_at_least(q, &entry.ranks, need.max(0.0) as usize) else {
+                continue;
+            };
             let sim = inter as f64 / (n + m - inter) as f64;
             if sim >= self.tau {
                 out.push(Candidate {
@@ -905,6 +911,33 @@ fn intersect_sorted(a: &[u32], b: &[u32]) -> usize {
         }
     }
     n
+}
+
+/// `|a ∩ b|` for ascending `a` and `b` when it is at least `need`, else `None`, found
+/// out as soon as one side has missed too many to reach `need` (each path of `a` not in
+/// `b`, or of `b` not in `a`, lowers the most the intersection can still be).
+fn intersect_at_least(a: &[u32], b: &[u32], need: usize) -> Option<usize> {
+    let mut a_slack = a.len().checked_sub(need)?;
+    let mut b_slack = b.len().checked_sub(need)?;
+    let (mut i, mut j, mut n) = (0, 0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => {
+                a_slack = a_slack.checked_sub(1)?;
+                i += 1;
+            }
+            std::cmp::Ordering::Greater => {
+                b_slack = b_slack.checked_sub(1)?;
+                j += 1;
+            }
+            std::cmp::Ordering::Equal => {
+                n += 1;
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    (n >= need).then_some(n)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1425,6 +1458,22 @@ mod tests {
                     all.push((ScreenId(i as u32), q));
                 }
             }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+        /// The merge that gives up early answers the full intersection whenever that
+        /// reaches `need`, and nothing otherwise.
+        #[test]
+        fn intersect_at_least_is_the_intersection_when_it_reaches_need(
+            a in prop::collection::btree_set(0u32..60, 0..40),
+            b in prop::collection::btree_set(0u32..60, 0..40),
+            need in 0usize..45,
+        ) {
+            let (a, b): (Vec<u32>, Vec<u32>) = (a.into_iter().collect(), b.into_iter().collect());
+            let inter = intersect_sorted(&a, &b);
+            prop_assert_eq!(intersect_at_least(&a, &b, need), (inter >= need).then_some(inter));
         }
     }
 
