@@ -823,17 +823,13 @@ fn text_ok(t: &[u8]) -> bool {
 /// carriage return at all (when not, no value needs the normalisation check).
 fn scan_chars(b: &[u8]) -> (bool, bool) {
     let mut any_ws = false;
-    // Blocks of 32 bytes tested branch-free for any control character or 0xEF, the
-    // first byte of U+FFFE / U+FFFF (vectorised); the rare blocks with one (line breaks
-    // of pretty-printed dumps, some CJK punctuation) are looked at bytewise.
-    let blocks = b.chunks_exact(32);
+    // Blocks of 64 bytes tested for any control character or 0xEF, the first byte of
+    // U+FFFE / U+FFFF; the rare blocks with one (line breaks of pretty-printed dumps,
+    // some CJK punctuation) are looked at bytewise.
+    let blocks = b.chunks_exact(64);
     let rest = blocks.remainder();
     for (k, block) in blocks.chain(std::iter::once(rest)).enumerate() {
-        if block
-            .iter()
-            .fold(0u8, |m, &c| m | u8::from(c < 0x20 || c == 0xEF))
-            == 0
-        {
+        if !may_hold_control_or_ef(block) {
             continue;
         }
         for (off, &c) in block.iter().enumerate() {
@@ -844,7 +840,7 @@ fn scan_chars(b: &[u8]) -> (bool, bool) {
                 any_ws = true;
             } else if c == 0xEF {
                 // EF BF BE / EF BF BF, looked up in the whole text (it may cross blocks).
-                let at = k * 32 + off;
+                let at = k * 64 + off;
                 if b.get(at + 1) == Some(&0xBF) && matches!(b.get(at + 2), Some(0xBE | 0xBF)) {
                     return (true, any_ws);
                 }
@@ -852,6 +848,36 @@ fn scan_chars(b: &[u8]) -> (bool, bool) {
         }
     }
     (false, any_ws)
+}
+
+/// Whether `block` (at most 64 bytes) has a byte below 0x20 or 0xEF: SSE2 comparisons
+/// of four sixteen-byte parts on x86-64 when it is a whole 64 bytes, byte by byte
+/// otherwise.
+#[inline]
+fn may_hold_control_or_ef(block: &[u8]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if block.len() == 64 {
+        use safe_arch::{
+            bitand_m128i, bitor_m128i, cmp_eq_mask_i8_m128i, cmp_gt_mask_i8_m128i,
+            cmp_lt_mask_i8_m128i, load_unaligned_m128i, move_mask_i8_m128i, set_splat_i8_m128i,
+        };
+        // Signed bytes: 0x00..0x1F are those at least 0 and below 0x20.
+        let (neg, space, ef) = (
+            set_splat_i8_m128i(-1),
+            set_splat_i8_m128i(0x20),
+            set_splat_i8_m128i(0xEF_u8 as i8),
+        );
+        let hits = block
+            .chunks_exact(16)
+            .fold(set_splat_i8_m128i(0), |acc, part| {
+                let v = load_unaligned_m128i(part.try_into().unwrap_or(&[0; 16]));
+                let control =
+                    bitand_m128i(cmp_gt_mask_i8_m128i(v, neg), cmp_lt_mask_i8_m128i(v, space));
+                bitor_m128i(acc, bitor_m128i(control, cmp_eq_mask_i8_m128i(v, ef)))
+            });
+        return move_mask_i8_m128i(hits) != 0;
+    }
+    block.iter().any(|&c| c < 0x20 || c == 0xEF)
 }
 
 /// [`plain_bounds`] of `b[vs..ve]`, with a bit per digit from SSE2 comparisons when the
@@ -1057,18 +1083,25 @@ mod tests {
         }
     }
 
-    /// U+FFFE / U+FFFF (and the allowed U+FFFD next to them) at every offset around the
-    /// scanner's 32-byte blocks: the three bytes may be split between two blocks.
+    /// U+FFFE / U+FFFF (and the allowed U+FFFD next to them), a control character and a
+    /// tab at every offset around the scanner's 64-byte blocks: the three bytes of a
+    /// noncharacter may be split between two blocks.
     #[test]
     fn noncharacters_are_found_across_block_edges() {
-        for ch in ['\u{FFFE}', '\u{FFFF}', '\u{FFFD}', '\u{FF0C}'] {
-            for pad in 0..70 {
+        for ch in [
+            '\u{FFFE}', '\u{FFFF}', '\u{FFFD}', '\u{FF0C}', '\u{1}', '\t',
+        ] {
+            for pad in 0..140 {
                 let doc = format!(
                     "<hierarchy><node class=\"A\" text=\"{}{ch}\"/></hierarchy>",
                     "x".repeat(pad)
                 );
                 let want = full(doc.as_bytes());
-                assert_eq!(want.is_ok(), matches!(ch, '\u{FFFD}' | '\u{FF0C}'), "{doc}");
+                assert_eq!(
+                    want.is_ok(),
+                    matches!(ch, '\u{FFFD}' | '\u{FF0C}' | '\t'),
+                    "{doc}"
+                );
                 assert_eq!(fast(doc.as_bytes()), want, "{doc}");
             }
         }
