@@ -393,7 +393,12 @@ fn run_dedup(a: &DedupArgs) -> anyhow::Result<Outcome> {
     let parse_chunk = |k: usize| -> Vec<Result<(String, ControlPathSet), String>> {
         let lo = (k * DEDUP_CHUNK).min(files.len());
         let hi = ((k + 1) * DEDUP_CHUNK).min(files.len());
-        files[lo..hi].par_iter().map(|p| parse_file(p)).collect()
+        // Jobs of a few files, so that a worker waits little at the end of a chunk.
+        files[lo..hi]
+            .par_iter()
+            .with_max_len(4)
+            .map(|p| parse_file(p))
+            .collect()
     };
     let chunks = files.len().div_ceil(DEDUP_CHUNK);
     let mut current = parse_chunk(0);
