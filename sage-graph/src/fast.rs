@@ -668,12 +668,14 @@ fn name_end(b: &[u8], s: usize) -> Option<usize> {
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn value_end(b: &[u8], vs: usize, q: u8) -> Option<(usize, bool)> {
-    // Most values end within sixteen bytes and have no entity: one vector comparison,
+    // Most values end within 32 bytes and have no entity: two vector comparisons,
     // inlined; the rest is not.
-    if let Some(chunk) = b.get(vs..vs + 16) {
-        let m = Hits16::new(q).mask(chunk.try_into().unwrap_or(&[0; 16]));
+    if let Some(chunk) = b.get(vs..vs + 32) {
+        let hits = Hits16::new(q);
+        let m = hits.mask(chunk[..16].try_into().unwrap_or(&[0; 16]))
+            | hits.mask(chunk[16..].try_into().unwrap_or(&[0; 16])) << 16;
         if m == 0 {
-            return value_end_rest(b, vs + 16, q);
+            return value_end_rest(b, vs + 32, q);
         }
         let at = vs + m.trailing_zeros() as usize;
         if b[at] == q {
