@@ -1,7 +1,8 @@
 //! XML bytes -> (package, P(s)) without building a [`Screen`]: one forward scan that
-//! jumps between `<`, quotes and `&` with `memchr`, reads only the `class`,
-//! `resource-id`, `package` and `bounds` attributes and hashes each control path as its
-//! tag opens.
+//! finds the next `<` with `memchr` and the end of each attribute value with SSE2
+//! comparisons of sixteen bytes (on x86-64), takes uiautomator's ten flags as one run,
+//! reads only the `class`, `resource-id`, `package` and `bounds` attributes and hashes
+//! each control path as its tag opens.
 //!
 //! The scanner accepts only a plain, conservative subset of XML (the shape every
 //! uiautomator and Appium dump has); on anything else (comments, CDATA, a DTD, processing
