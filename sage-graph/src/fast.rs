@@ -229,8 +229,12 @@ impl PathScanner {
                 }
                 // Usually one space, the name uiautomator writes next and `="`: a few
                 // masked word comparisons, not a scan.
-                let (an, ae, k, q) = match PATTERNS.get(guess) {
-                    Some(p) if p.matches_at(b, j) => (j + 1, j + p.len - 2, Some(guess), b'"'),
+                let (an, ae, k, (ve, has_amp)) = match PATTERNS.get(guess) {
+                    Some(p) if p.matches_at(b, j) => {
+                        let ae = j + p.len - 2;
+                        // A double quote known here, so its comparisons are constants.
+                        (j + 1, ae, Some(guess), value_end(b, ae + 2, b'"')?)
+                    }
                     _ => {
                         let before = j;
                         // Any XML whitespace is allowed.
@@ -261,11 +265,11 @@ impl PathScanner {
                         if q != b'"' && q != b'\'' {
                             return None;
                         }
-                        (an, ae, KNOWN.iter().position(|k| *k == &b[an..ae]), q)
+                        let k = KNOWN.iter().position(|k| *k == &b[an..ae]);
+                        (an, ae, k, value_end(b, ae + 2, q)?)
                     }
                 };
                 let vs = ae + 2;
-                let (ve, has_amp) = value_end(b, vs, q)?;
                 count += 1;
                 if count > limits.max_attributes {
                     return None;
@@ -702,8 +706,14 @@ impl Hits16 {
         Hits16 {
             #[cfg(not(target_arch = "x86_64"))]
             q,
+            // Splats of constants (the quote is one of two), which the compiler keeps
+            // as constants instead of building them at run time.
             #[cfg(target_arch = "x86_64")]
-            splats: [q, b'<', b'&'].map(|c| safe_arch::set_splat_i8_m128i(c as i8)),
+            splats: {
+                let splat = |c: u8| safe_arch::set_splat_i8_m128i(c as i8);
+                let quote = if q == b'"' { splat(b'"') } else { splat(q) };
+                [quote, splat(b'<'), splat(b'&')]
+            },
         }
     }
 
