@@ -706,6 +706,32 @@ impl DedupIndex {
         out
     }
 
+    /// Whether the set of the `e`-th indexed screen (in insertion order) is exactly
+    /// `paths`: its S_xml against `paths` is 1.
+    ///
+    /// # Complexity
+    /// O(|paths| log |paths|): the lookups and ranking of a query, no candidates.
+    pub(crate) fn entry_is(&mut self, e: u32, paths: &ControlPathSet) -> bool {
+        if self
+            .entries
+            .get(e as usize)
+            .is_none_or(|entry| entry.ranks.len() != paths.len())
+        {
+            return false;
+        }
+        let (mut looked, mut q) = self.take_scratch();
+        self.lookup(paths, &mut looked);
+        let unknown = self.ranks_of(&looked, &mut q);
+        let same = unknown == 0 && *q == *self.entries[e as usize].ranks;
+        self.scratch = (looked, q);
+        same
+    }
+
+    /// The id of the `e`-th indexed screen (in insertion order).
+    pub(crate) fn entry_id(&self, e: u32) -> Option<ScreenId> {
+        self.entries.get(e as usize).map(|entry| entry.id)
+    }
+
     /// The best structural match, if any: `candidates(paths).first()`.
     pub fn best(&mut self, paths: &ControlPathSet) -> Option<Candidate> {
         self.candidates(paths).into_iter().next()
@@ -1030,9 +1056,27 @@ struct Representative {
 pub struct ScreenDeduper {
     config: DedupConfig,
     judge: Box<dyn VisualJudge>,
-    by_package: HashMap<String, DedupIndex>,
+    by_package: HashMap<String, PackageIndex>,
     reps: Vec<Representative>,
     judge_calls: u64,
+}
+
+/// One package's representatives: the similarity index, and a shortcut to those whose
+/// path set a new observation repeats exactly (a recapture of an unchanged screen).
+struct PackageIndex {
+    index: DedupIndex,
+    /// [`set_key`] -> the representatives (positions in `index`) with such a set; a key
+    /// only narrows the search, [`DedupIndex::entry_is`] decides.
+    identical: HashMap<u64, Vec<u32>>,
+}
+
+/// A cheap key of a path set for [`PackageIndex::identical`]: its size and the wrapping
+/// sum of its ids (the ids are hashes, so sums of different sets rarely meet).
+fn set_key(paths: &ControlPathSet) -> u64 {
+    paths
+        .ids()
+        .iter()
+        .fold(paths.len() as u64, |h, id| h.wrapping_add(id.0))
 }
 
 impl fmt::Debug for ScreenDeduper {
@@ -1124,10 +1168,16 @@ impl ScreenDeduper {
     fn add(&mut self, id: ScreenId, obs: &Observed<'_>, screenshot: Option<Screenshot>) {
         let (paths, package, activity) = (obs.paths, obs.package, obs.activity);
         let tau = self.config.tau_xml;
-        self.by_package
+        let pk = self
+            .by_package
             .entry(package.to_string())
-            .or_insert_with(|| DedupIndex::new(tau))
-            .insert(id, paths);
+            .or_insert_with(|| PackageIndex {
+                index: DedupIndex::new(tau),
+                identical: HashMap::new(),
+            });
+        let e = pk.index.len() as u32;
+        pk.index.insert(id, paths);
+        pk.identical.entry(set_key(paths)).or_default().push(e);
         self.reserve_id(id);
         self.reps[id.0 as usize] = Representative {
             activity: activity.map(str::to_string),
@@ -1138,28 +1188,61 @@ impl ScreenDeduper {
 
     /// The existing screen this observation is (best structural candidate of the same
     /// package that passes the activity rule and the judge), without recording anything.
+    ///
+    /// Representatives with exactly the observation's path set (S_xml = 1, the first in
+    /// that order, lowest id first) are tried before the index is asked for the others,
+    /// so a recapture of an unchanged screen skips the candidate search; the order of
+    /// the candidates tried, and so the answer and the judge's calls, stay the same.
     pub fn find(&mut self, obs: &Observed<'_>) -> Result<Option<Candidate>> {
-        let Some(index) = self.by_package.get_mut(obs.package) else {
+        let Some(pk) = self.by_package.get_mut(obs.package) else {
             return Ok(None);
         };
-        for c in index.candidates(obs.paths) {
-            let rep = &self.reps[c.id.0 as usize];
-            if self.config.same_activity {
-                if let (Some(a), Some(b)) = (rep.activity.as_deref(), obs.activity) {
-                    if a != b {
-                        continue;
+        let mut identical: Vec<ScreenId> = Vec::new();
+        if self.config.tau_xml <= 1.0 {
+            if let Some(es) = pk.identical.get(&set_key(obs.paths)) {
+                for &e in es {
+                    if pk.index.entry_is(e, obs.paths) {
+                        identical.extend(pk.index.entry_id(e));
                     }
                 }
+                identical.sort_unstable();
             }
-            if self.config.dialog_text && rep.dialog != obs.dialog {
-                continue;
+        }
+        for &id in &identical {
+            if self.accepts(id, obs)? {
+                return Ok(Some(Candidate {
+                    id,
+                    similarity: 1.0,
+                }));
             }
-            self.judge_calls += 1;
-            if self.judge.same(rep.screenshot.as_ref(), obs.screenshot)? {
+        }
+        let Some(pk) = self.by_package.get_mut(obs.package) else {
+            return Ok(None);
+        };
+        for c in pk.index.candidates(obs.paths) {
+            if !identical.contains(&c.id) && self.accepts(c.id, obs)? {
                 return Ok(Some(c));
             }
         }
         Ok(None)
+    }
+
+    /// Whether representative `id` passes the activity and dialog rules and the judge
+    /// for `obs` (its structure already close enough).
+    fn accepts(&mut self, id: ScreenId, obs: &Observed<'_>) -> Result<bool> {
+        let rep = &self.reps[id.0 as usize];
+        if self.config.same_activity {
+            if let (Some(a), Some(b)) = (rep.activity.as_deref(), obs.activity) {
+                if a != b {
+                    return Ok(false);
+                }
+            }
+        }
+        if self.config.dialog_text && rep.dialog != obs.dialog {
+            return Ok(false);
+        }
+        self.judge_calls += 1;
+        self.judge.same(rep.screenshot.as_ref(), obs.screenshot)
     }
 
     /// Applies the rule: the existing screen, or a new id (the next dense one).
@@ -1457,6 +1540,81 @@ mod tests {
                     ix.insert(ScreenId(i as u32), &q);
                     all.push((ScreenId(i as u32), q));
                 }
+            }
+        }
+    }
+
+    /// A judge that calls two screens the same when their screenshot bytes are equal.
+    struct SameBytes;
+
+    impl VisualJudge for SameBytes {
+        fn same(
+            &self,
+            existing: Option<&Screenshot>,
+            observed: Option<&Screenshot>,
+        ) -> Result<bool> {
+            Ok(match (existing, observed) {
+                (Some(a), Some(b)) => a.bytes()? == b.bytes()?,
+                (a, b) => a.is_none() && b.is_none(),
+            })
+        }
+
+        fn name(&self) -> &'static str {
+            "same-bytes"
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+        /// The deduper, with its shortcut for identical sets, picks what the rule picks
+        /// when every representative of the package is tried in the rule's order (highest
+        /// S_xml, then lowest id), and calls the judge exactly as often; observations
+        /// repeat earlier sets exactly most of the time, as recaptures do.
+        #[test]
+        fn deduper_equals_the_rule_tried_in_order(
+            steps in prop::collection::vec((0usize..1000, 0u8..3, 0usize..4, prop::collection::vec(0u64..300, 0..6), 0u8..2), 1..120),
+            tau in prop_oneof![Just(0.0), Just(1.0), 0.3f64..1.0],
+        ) {
+            let mut dedup = ScreenDeduper::new(DedupConfig { tau_xml: tau, ..DedupConfig::default() }, Box::new(SameBytes));
+            let mut reps: Vec<(u8, ControlPathSet, u8)> = Vec::new();
+            let mut made: Vec<Vec<u64>> = vec![(1000..1040).collect()];
+            let mut calls = 0u64;
+            for (from, package, drop, add, shot) in &steps {
+                // Usually an earlier set exactly, otherwise one with a few paths changed.
+                let mut v = made[from % made.len()].clone();
+                if from % 4 == 0 {
+                    v.truncate(v.len().saturating_sub(*drop));
+                    v.extend(add);
+                }
+                made.push(v.clone());
+                let paths = set(&v);
+                let pkg = format!("p{package}");
+                let shot_bytes = Screenshot::Bytes(Arc::from(vec![*shot]));
+                let obs = Observed { paths: &paths, screenshot: Some(&shot_bytes), package: &pkg, activity: None, dialog: None };
+                // The rule, tried in order over every representative of the package.
+                let mut order: Vec<(f64, usize)> = reps
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (p, s, _))| p == package && s.jaccard(&paths) >= tau)
+                    .map(|(i, (_, s, _))| (s.jaccard(&paths), i))
+                    .collect();
+                order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                let mut want = None;
+                for (_, i) in order {
+                    calls += 1;
+                    if reps[i].2 == *shot {
+                        want = Some(i);
+                        break;
+                    }
+                }
+                let got = dedup.observe(&obs).unwrap();
+                if let Some(i) = want {
+                    prop_assert_eq!(got, DedupOutcome::Existing(ScreenId(i as u32)));
+                } else {
+                    prop_assert_eq!(got, DedupOutcome::New(ScreenId(reps.len() as u32)));
+                    reps.push((*package, paths.clone(), *shot));
+                }
+                prop_assert_eq!(dedup.judge_calls(), calls);
             }
         }
     }
