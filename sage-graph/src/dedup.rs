@@ -706,30 +706,33 @@ impl DedupIndex {
         out
     }
 
-    /// Whether the set of the `e`-th indexed screen (in insertion order) is exactly
-    /// `paths`: its S_xml against `paths` is 1.
+    /// The ids of those of the `entries` (positions in insertion order) whose set is
+    /// exactly `paths` (S_xml = 1), lowest first.
     ///
     /// # Complexity
-    /// O(|paths| log |paths|): the lookups and ranking of a query, no candidates.
-    pub(crate) fn entry_is(&mut self, e: u32, paths: &ControlPathSet) -> bool {
-        if self
-            .entries
-            .get(e as usize)
-            .is_none_or(|entry| entry.ranks.len() != paths.len())
-        {
-            return false;
-        }
+    /// O(|paths| log |paths| + the entries' sizes): the lookups and ranking of one
+    /// query, no candidates.
+    pub(crate) fn identical_entries(
+        &mut self,
+        entries: &[u32],
+        paths: &ControlPathSet,
+    ) -> Vec<ScreenId> {
         let (mut looked, mut q) = self.take_scratch();
         self.lookup(paths, &mut looked);
         let unknown = self.ranks_of(&looked, &mut q);
-        let same = unknown == 0 && *q == *self.entries[e as usize].ranks;
+        let mut out: Vec<ScreenId> = if unknown == 0 {
+            entries
+                .iter()
+                .filter_map(|&e| self.entries.get(e as usize))
+                .filter(|entry| *entry.ranks == *q)
+                .map(|entry| entry.id)
+                .collect()
+        } else {
+            Vec::new()
+        };
         self.scratch = (looked, q);
-        same
-    }
-
-    /// The id of the `e`-th indexed screen (in insertion order).
-    pub(crate) fn entry_id(&self, e: u32) -> Option<ScreenId> {
-        self.entries.get(e as usize).map(|entry| entry.id)
+        out.sort_unstable();
+        out
     }
 
     /// The best structural match, if any: `candidates(paths).first()`.
@@ -1066,7 +1069,7 @@ pub struct ScreenDeduper {
 struct PackageIndex {
     index: DedupIndex,
     /// [`set_key`] -> the representatives (positions in `index`) with such a set; a key
-    /// only narrows the search, [`DedupIndex::entry_is`] decides.
+    /// only narrows the search, [`DedupIndex::identical_entries`] decides.
     identical: HashMap<u64, Vec<u32>>,
 }
 
@@ -1197,17 +1200,11 @@ impl ScreenDeduper {
         let Some(pk) = self.by_package.get_mut(obs.package) else {
             return Ok(None);
         };
-        let mut identical: Vec<ScreenId> = Vec::new();
-        if self.config.tau_xml <= 1.0 {
-            if let Some(es) = pk.identical.get(&set_key(obs.paths)) {
-                for &e in es {
-                    if pk.index.entry_is(e, obs.paths) {
-                        identical.extend(pk.index.entry_id(e));
-                    }
-                }
-                identical.sort_unstable();
-            }
-        }
+        // (Above a threshold of 1 nothing matches, not even an identical set.)
+        let identical = match pk.identical.get(&set_key(obs.paths)) {
+            Some(es) if self.config.tau_xml <= 1.0 => pk.index.identical_entries(es, obs.paths),
+            _ => Vec::new(),
+        };
         for &id in &identical {
             if self.accepts(id, obs)? {
                 return Ok(Some(Candidate {

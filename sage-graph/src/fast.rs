@@ -441,70 +441,58 @@ const CLASS: usize = 3;
 const PACKAGE: usize = 4;
 const BOUNDS: usize = 16;
 
-/// ` name="` (one space first) of a [`KNOWN`] attribute as little-endian words and byte
-/// masks, so that recognising the expected next attribute is a few word comparisons.
+/// ` name="` (one space first) of a [`KNOWN`] attribute, or ` name="value"` of a flag,
+/// as little-endian words and byte masks, so that recognising the expected next
+/// attribute is a few word comparisons.
 #[derive(Clone, Copy)]
 struct NamePattern {
     words: [u64; 4],
     masks: [u64; 4],
-    /// Length of ` name="`.
+    /// Length of the pattern in bytes.
     len: usize,
 }
 
 impl NamePattern {
+    /// ` name="`.
     const fn new(name: &[u8]) -> Self {
-        let mut p = NamePattern {
-            words: [0; 4],
-            masks: [0; 4],
-            len: name.len() + 3,
-        };
-        let mut i = 0;
-        while i < p.len {
-            let c = if i == 0 {
-                b' '
-            } else if i <= name.len() {
-                name[i - 1]
-            } else if i == name.len() + 1 {
-                b'='
-            } else {
-                b'"'
-            };
-            p.words[i / 8] |= (c as u64) << (8 * (i % 8));
-            p.masks[i / 8] |= 0xff << (8 * (i % 8));
-            i += 1;
-        }
-        p
+        EMPTY_PATTERN
+            .push(b' ')
+            .push_all(name)
+            .push(b'=')
+            .push(b'"')
     }
 
     /// ` name="value"` (one space first, double quotes).
     const fn with_value(name: &[u8], value: &[u8]) -> Self {
-        let base = NamePattern::new(name);
-        let mut p = NamePattern {
-            words: base.words,
-            masks: base.masks,
-            len: base.len + value.len() + 1,
-        };
-        assert!(p.len <= 32, "a pattern is at most four words");
-        let mut i = base.len;
-        while i < p.len {
-            let c = if i < base.len + value.len() {
-                value[i - base.len]
-            } else {
-                b'"'
-            };
-            p.words[i / 8] |= (c as u64) << (8 * (i % 8));
-            p.masks[i / 8] |= 0xff << (8 * (i % 8));
-            i += 1;
-        }
-        p
+        NamePattern::new(name).push_all(value).push(b'"')
     }
 
-    /// The `i`-th byte of ` name="`.
+    /// The pattern with `c` after its last byte.
+    const fn push(mut self, c: u8) -> Self {
+        let i = self.len;
+        assert!(i < 32, "a pattern is at most four words");
+        self.words[i / 8] |= (c as u64) << (8 * (i % 8));
+        self.masks[i / 8] |= 0xff << (8 * (i % 8));
+        self.len += 1;
+        self
+    }
+
+    /// The pattern with `bytes` after its last byte.
+    const fn push_all(mut self, bytes: &[u8]) -> Self {
+        let mut k = 0;
+        while k < bytes.len() {
+            self = self.push(bytes[k]);
+            k += 1;
+        }
+        self
+    }
+
+    /// The `i`-th byte of the pattern.
     fn byte(&self, i: usize) -> u8 {
         (self.words[i / 8] >> (8 * (i % 8))) as u8
     }
 
-    /// Whether `b[at..]` starts with ` name="`.
+    /// Whether `b[at..]` starts with the pattern.
     // Once per attribute; not inlined, the call cost more than the comparison (measured
     // with callgrind on 1,000 dumps).
     #[allow(clippy::inline_always)]
@@ -526,12 +514,15 @@ impl NamePattern {
 
 /// [`NamePattern`] of every [`KNOWN`] name (a static: a `const` array may be rebuilt on
 /// the stack where it is used).
+/// The pattern of no bytes, which the others grow from.
+const EMPTY_PATTERN: NamePattern = NamePattern {
+    words: [0; 4],
+    masks: [0; 4],
+    len: 0,
+};
+
 static PATTERNS: [NamePattern; 32] = {
-    let mut out = [NamePattern {
-        words: [0; 4],
-        masks: [0; 4],
-        len: 0,
-    }; 32];
+    let mut out = [EMPTY_PATTERN; 32];
     let mut i = 0;
     while i < 32 {
         out[i] = NamePattern::new(KNOWN[i]);
@@ -547,12 +538,7 @@ const FLAGS: usize = 10;
 
 /// ` name="false"` and ` name="true"` of each of the ten flags.
 static FLAG_VALUES: [[NamePattern; 2]; FLAGS] = {
-    let empty = NamePattern {
-        words: [0; 4],
-        masks: [0; 4],
-        len: 0,
-    };
-    let mut out = [[empty; 2]; FLAGS];
+    let mut out = [[EMPTY_PATTERN; 2]; FLAGS];
     let mut i = 0;
     while i < FLAGS {
         out[i] = [
@@ -741,9 +727,8 @@ impl Hits16 {
 #[inline(never)]
 fn value_end_rest(b: &[u8], mut k: usize, q: u8) -> Option<(usize, bool)> {
     let mut amp = false;
-    // Sixteen bytes a step, compared in a form the compiler turns into vector
-    // comparisons: a byte of 0xff where `q`, `<` or `&` is, the first of them found
-    // from the trailing zeros.
+    // Sixteen bytes a step: the first `q`, `<` or `&` from the trailing zeros of the
+    // mask of where they are.
     let hits = Hits16::new(q);
     while let Some(chunk) = b.get(k..k + 16) {
         let m = hits.mask(chunk.try_into().unwrap_or(&[0; 16]));
