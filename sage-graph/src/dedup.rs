@@ -23,7 +23,7 @@ use crate::error::{GraphError, Result};
 use crate::graph::{ScreenId, ScreenNode, UiGraph};
 use crate::path::ControlPathSet;
 use crate::screen::Screen;
-use crate::token_map::ShardedMap;
+use crate::token_map::{HOT_MAX, HotMap, ShardedMap, select};
 
 /// Default structural threshold tau_xml, chosen from measurement on the real dumps (see
 /// docs/graph.md "Choosing tau_xml"): recaptures of one screen with changing content
@@ -210,6 +210,13 @@ const FROZEN_BASE: u32 = 1 << 31;
 
 /// How many ids ahead [`DedupIndex::lookup`] prefetches.
 const AHEAD: usize = 24;
+
+/// How many ids ahead [`DedupIndex::lookup`] prefetches from the hot map.
+const HOT_AHEAD: usize = 16;
+
+/// Ranks [`DedupIndex::ranks_of`] writes per step when it reads the hot tokens back
+/// (a step may write past the last one, into this many spare places).
+const HOT_SPILL: usize = 4;
 
 /// No posting.
 const NONE: u32 = u32::MAX;
@@ -401,8 +408,27 @@ pub struct DedupIndex {
     /// Per-entry query stamp, to count each candidate once per query.
     stamp: Vec<u32>,
     query_no: u32,
-    /// Reused query buffers: the tokens of the query's paths and its known ranks.
-    scratch: (Vec<u32>, Vec<u32>),
+    /// The most frequent tokens of the last freeze, `hot_from..frozen`, by path id: asked
+    /// before `token_of`, and small enough to stay in cache.
+    hot: HotMap,
+    /// The first hot token (`frozen` when none is).
+    hot_from: u32,
+    /// Reused query buffers.
+    scratch: Scratch,
+}
+
+/// The buffers of one query, reused from query to query (a query allocates nothing but
+/// what it keeps).
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    /// The token of each of the query's paths, in id order (NONE when unknown).
+    looked: Vec<u32>,
+    /// The ranks of its known paths, ascending.
+    q: Vec<u32>,
+    /// Positions of the paths the hot map does not hold.
+    pending: Vec<u32>,
+    /// One bit per hot token, all clear between queries.
+    hot_bits: Vec<u64>,
 }
 
 impl DedupIndex {
@@ -425,7 +451,9 @@ impl DedupIndex {
             frozen_at: 0,
             stamp: Vec::new(),
             query_no: 0,
-            scratch: (Vec::new(), Vec::new()),
+            hot: HotMap::default(),
+            hot_from: 0,
+            scratch: Scratch::default(),
         }
     }
 
@@ -459,6 +487,7 @@ impl DedupIndex {
         let more: usize = self.lists.iter().map(PostingList::bytes).sum::<usize>()
             + self.lists.capacity() * std::mem::size_of::<PostingList>();
         self.token_of.bytes()
+            + self.hot.bytes()
             + self.first_posting.capacity() * 4
             + more
             + entries
@@ -468,11 +497,11 @@ impl DedupIndex {
     /// The rank of a token: fresh tokens first (in order of appearance), then the frozen
     /// order. A pure function of the token number, so no table is needed.
     fn rank(&self, tok: u32) -> u32 {
-        if tok >= self.frozen {
-            tok - self.frozen
-        } else {
-            FROZEN_BASE + tok
-        }
+        select(
+            tok >= self.frozen,
+            tok.wrapping_sub(self.frozen),
+            FROZEN_BASE.wrapping_add(tok),
+        )
     }
 
     fn token_at_rank(&self, r: u32) -> u32 {
@@ -498,45 +527,105 @@ impl DedupIndex {
         (n + 1).saturating_sub(Self::min_overlap(tau, n)).min(n)
     }
 
-    /// The ranks of the known paths of `paths`, ascending, and the number of unknown
-    /// paths (in no indexed set). Unknown paths are placed before every known one in the
-    /// global order: they are in no indexed set, so their place cannot change which sets
-    /// share a prefix path with the query, and putting them first shortens the probe.
-    fn ranks_of(&self, looked: &[u32], ranks: &mut Vec<u32>) -> usize {
+    /// The ranks of the known paths of the query whose tokens are `looked` into `ranks`,
+    /// ascending, and the number of unknown paths (in no indexed set). Unknown paths are
+    /// placed before every known one in the global order: they are in no indexed set, so
+    /// their place cannot change which sets share a prefix path with the query, and
+    /// putting them first shortens the probe.
+    ///
+    /// Hot tokens have the highest ranks of all, so only the others are sorted; the hot
+    /// ones (most of a typical query) are marked in `hot_bits` and read back in order,
+    /// which clears the bits again.
+    fn ranks_of(&self, looked: &[u32], ranks: &mut Vec<u32>, hot_bits: &mut Vec<u64>) -> usize {
+        let hot_len = self.frozen - self.hot_from;
+        let words = (hot_len.div_ceil(64) as usize).max(1);
+        if hot_bits.len() < words {
+            hot_bits.resize(words, 0);
+        }
+        // Without a branch on the data: whether a path is unknown, hot or neither is
+        // unpredictable from path to path.
         ranks.clear();
+        ranks.resize(looked.len() + HOT_SPILL, 0);
+        let (mut cold, mut hot_count) = (0, 0);
         for &t in looked {
-            if t != NONE {
-                ranks.push(self.rank(t));
-            }
+            let h = t.wrapping_sub(self.hot_from);
+            let hot = (h < hot_len) && (t != NONE);
+            let w = select(hot, h / 64, 0) as usize;
+            hot_bits[w] |= u64::from(hot) << (h % 64);
+            hot_count += usize::from(hot);
+            ranks[cold] = self.rank(t);
+            cold += usize::from(!hot && t != NONE);
         }
-        let unknown = looked.len() - ranks.len();
-        ranks.sort_unstable();
-        unknown
+        ranks[..cold].sort_unstable();
+        // The hot ranks, ascending, from the bits (clearing them), HOT_SPILL at a time.
+        let base = FROZEN_BASE + self.hot_from;
+        let mut at = cold;
+        for (w, word) in hot_bits[..words].iter_mut().enumerate() {
+            let mut bits = std::mem::take(word);
+            let first = base + (w * 64) as u32;
+            let end = at + bits.count_ones() as usize;
+            loop {
+                for slot in &mut ranks[at..at + HOT_SPILL] {
+                    *slot = first + bits.trailing_zeros();
+                    bits &= bits.wrapping_sub(1);
+                }
+                at += HOT_SPILL;
+                if at >= end {
+                    break;
+                }
+            }
+            at = end;
+        }
+        ranks.truncate(cold + hot_count);
+        looked.len() - cold - hot_count
     }
 
-    /// The token of every path of `paths` (NONE when unknown), in id order, into `out`.
-    fn lookup(&self, paths: &ControlPathSet, out: &mut Vec<u32>) {
+    /// The token of every path of `paths` (NONE when unknown), in id order, into `out`;
+    /// `pending` is a buffer.
+    fn lookup(&self, paths: &ControlPathSet, out: &mut Vec<u32>, pending: &mut Vec<u32>) {
         let ids = paths.ids();
-        let map = self.token_of.reader();
-        // The map is far larger than the caches and every lookup misses: keep the home
-        // slots of the next AHEAD ids on their way into cache while looking up one, so
-        // that many misses overlap and the lines arrive just before they are read.
-        for id in ids.iter().take(AHEAD) {
-            map.prefetch(id.0);
-        }
+        // The common paths first, from the small map that stays in cache, without a
+        // branch on the outcome (a quarter of them miss, at random).
         out.clear();
-        for (k, id) in ids.iter().enumerate() {
-            if let Some(next) = ids.get(k + AHEAD) {
-                map.prefetch(next.0);
+        out.resize(ids.len(), NONE);
+        pending.clear();
+        pending.resize(ids.len(), 0);
+        let mut missed = 0;
+        for id in ids.iter().take(HOT_AHEAD) {
+            self.hot.prefetch(id.0);
+        }
+        for (k, (id, t)) in ids.iter().zip(out.iter_mut()).enumerate() {
+            if let Some(next) = ids.get(k + HOT_AHEAD) {
+                self.hot.prefetch(next.0);
             }
-            out.push(map.get_or_prefetch_gap(id.0).unwrap_or(NONE));
+            *t = self.hot.get_or(id.0, NONE);
+            pending[missed] = k as u32;
+            missed += usize::from(*t == NONE);
+        }
+        pending.truncate(missed);
+        let map = self.token_of.reader();
+        // The large map is far larger than the caches and every lookup misses: keep the
+        // home slots of the next AHEAD ids on their way into cache while looking up
+        // one, so that many misses overlap and the lines arrive just before they are
+        // read.
+        for &k in pending.iter().take(AHEAD) {
+            map.prefetch(ids[k as usize].0);
+        }
+        for (j, &k) in pending.iter().enumerate() {
+            if let Some(&next) = pending.get(j + AHEAD) {
+                map.prefetch(ids[next as usize].0);
+            }
+            out[k as usize] = map.get_or_prefetch_gap(ids[k as usize].0).unwrap_or(NONE);
         }
     }
 
-    /// The query buffers, taken out of the index for one query (so that a query
-    /// allocates nothing but what it keeps); hand them back with `scratch = ...`.
-    fn take_scratch(&mut self) -> (Vec<u32>, Vec<u32>) {
-        std::mem::take(&mut self.scratch)
+    /// The tokens and ranks of a query into the scratch buffers, taken out of the index
+    /// (hand them back with `scratch = ...`), and the number of unknown paths.
+    fn look_up_query(&mut self, paths: &ControlPathSet) -> (Scratch, usize) {
+        let mut s = std::mem::take(&mut self.scratch);
+        self.lookup(paths, &mut s.looked, &mut s.pending);
+        let unknown = self.ranks_of(&s.looked, &mut s.q, &mut s.hot_bits);
+        (s, unknown)
     }
 
     /// The size of entry `slot` (`m` when it is the entry `e` being inserted).
@@ -575,11 +664,9 @@ impl DedupIndex {
     /// # Complexity
     /// See [`DedupIndex`].
     pub fn candidates(&mut self, paths: &ControlPathSet) -> Vec<Candidate> {
-        let (mut looked, mut q) = self.take_scratch();
-        self.lookup(paths, &mut looked);
-        let unknown = self.ranks_of(&looked, &mut q);
-        let out = self.candidates_of(looked.len(), &q, unknown);
-        self.scratch = (looked, q);
+        let (s, unknown) = self.look_up_query(paths);
+        let out = self.candidates_of(s.looked.len(), &s.q, unknown);
+        self.scratch = s;
         out
     }
 
@@ -717,20 +804,18 @@ impl DedupIndex {
         entries: &[u32],
         paths: &ControlPathSet,
     ) -> Vec<ScreenId> {
-        let (mut looked, mut q) = self.take_scratch();
-        self.lookup(paths, &mut looked);
-        let unknown = self.ranks_of(&looked, &mut q);
+        let (s, unknown) = self.look_up_query(paths);
         let mut out: Vec<ScreenId> = if unknown == 0 {
             entries
                 .iter()
                 .filter_map(|&e| self.entries.get(e as usize))
-                .filter(|entry| *entry.ranks == *q)
+                .filter(|entry| *entry.ranks == *s.q)
                 .map(|entry| entry.id)
                 .collect()
         } else {
             Vec::new()
         };
-        self.scratch = (looked, q);
+        self.scratch = s;
         out.sort_unstable();
         out
     }
@@ -745,11 +830,9 @@ impl DedupIndex {
     /// # Complexity
     /// O(|x| log |x|) plus the amortised re-freeze (see [`DedupIndex`]).
     pub fn insert(&mut self, id: ScreenId, paths: &ControlPathSet) {
-        let (mut looked, mut q) = self.take_scratch();
-        self.lookup(paths, &mut looked);
-        self.ranks_of(&looked, &mut q);
-        self.insert_looked(id, paths, &looked, &q);
-        self.scratch = (looked, q);
+        let (s, _) = self.look_up_query(paths);
+        self.insert_looked(id, paths, &s.looked, &s.q);
+        self.scratch = s;
     }
 
     /// Inserts `paths` (tokens `looked`, NONE when new; ranks of the known ones `q`,
@@ -798,17 +881,15 @@ impl DedupIndex {
         new_id: ScreenId,
         paths: &ControlPathSet,
     ) -> Option<Candidate> {
-        let (mut looked, mut q) = self.take_scratch();
-        self.lookup(paths, &mut looked);
-        let unknown = self.ranks_of(&looked, &mut q);
+        let (s, unknown) = self.look_up_query(paths);
         let best = self
-            .candidates_of(looked.len(), &q, unknown)
+            .candidates_of(s.looked.len(), &s.q, unknown)
             .into_iter()
             .next();
         if best.is_none() {
-            self.insert_looked(new_id, paths, &looked, &q);
+            self.insert_looked(new_id, paths, &s.looked, &s.q);
         }
-        self.scratch = (looked, q);
+        self.scratch = s;
         best
     }
 
@@ -839,6 +920,20 @@ impl DedupIndex {
         for (pos, (_, _, t)) in order.iter().enumerate() {
             new_tok[*t as usize] = pos as u32;
         }
+        // The most frequent tokens (the last ones), if in two or more sets, are hot.
+        let hot = order
+            .iter()
+            .rev()
+            .take(HOT_MAX)
+            .take_while(|(df, _, _)| *df >= 2)
+            .count();
+        self.hot_from = (ntok - hot) as u32;
+        self.hot = HotMap::new(
+            order[ntok - hot..]
+                .iter()
+                .zip(self.hot_from..)
+                .map(|((_, id, _), tok)| (*id, tok)),
+        );
         drop(order);
         self.token_of.remap_values(|t| new_tok[t as usize]);
         // Map every entry's ranks through old token -> new token -> new rank.
@@ -1516,6 +1611,63 @@ mod tests {
             ),
             1..400,
         )
+    }
+
+    /// The hot map and the bitmap read-back give every query the tokens and the sorted
+    /// ranks a plain lookup and sort give, and leave the bits clear.
+    #[test]
+    fn hot_tokens_give_the_ranks_of_a_plain_sort() {
+        // A skewed universe: ids 1..=400 are in most sets (hot after a freeze), the rest
+        // rare, and some sets hold more than HOT_SPILL hot tokens of one bitmap word.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let sets: Vec<ControlPathSet> = (0..700)
+            .map(|_| {
+                let mut v: Vec<u64> = (1..=400).filter(|_| next() % 4 != 0).collect();
+                v.extend((0..30).map(|_| 1_000 + next() % 20_000));
+                set(&v)
+            })
+            .collect();
+        let mut ix = DedupIndex::new(0.7);
+        for (i, q) in sets.iter().enumerate() {
+            ix.insert(ScreenId(i as u32), q);
+        }
+        assert!(
+            ix.frozen - ix.hot_from > 300,
+            "a hot range spanning several words"
+        );
+        let mut s = Scratch::default();
+        for q in sets.iter().step_by(7) {
+            ix.lookup(q, &mut s.looked, &mut s.pending);
+            let plain: Vec<u32> = q
+                .ids()
+                .iter()
+                .map(|id| ix.token_of.get(id.0).unwrap_or(NONE))
+                .collect();
+            assert_eq!(s.looked, plain, "tokens, hot map or not");
+            let unknown = ix.ranks_of(&s.looked, &mut s.q, &mut s.hot_bits);
+            let mut want: Vec<u32> = plain
+                .iter()
+                .filter(|t| **t != NONE)
+                .map(|t| ix.rank(*t))
+                .collect();
+            want.sort_unstable();
+            assert_eq!(s.q, want);
+            assert_eq!(unknown, plain.len() - want.len());
+            assert!(s.hot_bits.iter().all(|w| *w == 0), "bits cleared");
+        }
+        // A query of unknown paths only, and an empty one.
+        let fresh = set(&[900_001, 900_002]);
+        ix.lookup(&fresh, &mut s.looked, &mut s.pending);
+        assert_eq!(ix.ranks_of(&s.looked, &mut s.q, &mut s.hot_bits), 2);
+        assert!(s.q.is_empty());
+        ix.lookup(&set(&[]), &mut s.looked, &mut s.pending);
+        assert_eq!(ix.ranks_of(&s.looked, &mut s.q, &mut s.hot_bits), 0);
     }
 
     proptest! {

@@ -341,6 +341,15 @@ impl View<'_> {
     }
 }
 
+/// `if cond { a } else { b }` by masks, for a condition that is unpredictable from call
+/// to call: a mispredicted branch costs more than both sides (this is what
+/// `std::hint::select_unpredictable` does, from Rust 1.88 on).
+#[inline]
+pub(crate) fn select(cond: bool, a: u32, b: u32) -> u32 {
+    let take_a = u32::from(cond).wrapping_neg();
+    (a & take_a) | (b & !take_a)
+}
+
 /// A software prefetch of the cache line holding `x` (a hint: no load, no fault).
 #[inline]
 fn prefetch<T>(x: &T) {
@@ -437,6 +446,110 @@ impl Reader<'_> {
     }
 }
 
+/// A small, fixed map of the ids most screens share (an app's root layout, its toolbar),
+/// asked before the [`ShardedMap`].
+///
+/// In an index of many screens of a few apps, most of a new screen's paths are such
+/// common ones (at 1e5 screens, 223 of a screen's 312 paths are among the 11,000 paths
+/// in 2,048 or more sets), while each of them sits in its own line of the large map, so
+/// that each lookup of one is a cache miss. Held together in a map of at most
+/// [`HOT_MAX`] ids, at most a quarter full (12 bytes a slot, 768 KiB), they stay in the
+/// core's cache.
+///
+/// The map is built once per re-freeze of the index and never changes between, so it
+/// can be made for lookups without a branch: an id sits in one of the [`HOT_WINDOW`]
+/// slots from its home (`id >> shift`), and a lookup compares all of them and selects
+/// the match. An id that finds its window full is left out, as is id 0 (0 marks empty
+/// slots): the map is a cache of the [`ShardedMap`], which holds every id, so a missing
+/// id only means a lookup there.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct HotMap {
+    /// A power of two of home slots (or none) and [`HOT_WINDOW`] - 1 more after them.
+    slots: Vec<Slot>,
+    /// `64 - log2(homes)`: the home of an id is `id >> shift`.
+    shift: u32,
+    len: usize,
+}
+
+/// Most ids a [`HotMap`] holds.
+pub(crate) const HOT_MAX: usize = 16_384;
+
+/// Slots from its home in which a [`HotMap`] id sits.
+const HOT_WINDOW: usize = 4;
+
+impl HotMap {
+    /// A map of `pairs` (id, value); id 0, ids past the first [`HOT_MAX`] and ids whose
+    /// window is full are left out, and a repeated id keeps its first value.
+    pub(crate) fn new(pairs: impl IntoIterator<Item = (u64, u32)>) -> HotMap {
+        let pairs: Vec<(u64, u32)> = pairs
+            .into_iter()
+            .filter(|(k, _)| *k != 0)
+            .take(HOT_MAX)
+            .collect();
+        if pairs.is_empty() {
+            return HotMap::default();
+        }
+        let homes = (pairs.len() * 4).next_power_of_two().max(64);
+        let mut map = HotMap {
+            slots: vec![[0; 3]; homes + HOT_WINDOW - 1],
+            shift: 64 - homes.trailing_zeros(),
+            len: 0,
+        };
+        for (key, val) in pairs {
+            let h = map.home(key);
+            let window = &mut map.slots[h..h + HOT_WINDOW];
+            if window.iter().any(|s| slot_key(s) == key) {
+                continue;
+            }
+            if let Some(s) = window.iter_mut().find(|s| slot_key(s) == 0) {
+                *s = [key as u32, (key >> 32) as u32, val];
+                map.len += 1;
+            }
+        }
+        map
+    }
+
+    #[inline]
+    fn home(&self, key: u64) -> usize {
+        (key >> self.shift) as usize
+    }
+
+    /// The value of `key`, or `none` when the map does not hold it: the slots of its
+    /// window are all compared and the match selected, without a branch on the data.
+    #[inline]
+    pub(crate) fn get_or(&self, key: u64, none: u32) -> u32 {
+        let h = self.home(key);
+        // Id 0 is never held (it would match the empty slots).
+        let (Some(window), false) = (self.slots.get(h..h + HOT_WINDOW), key == 0) else {
+            return none;
+        };
+        let mut found = none;
+        for s in window {
+            found = select(slot_key(s) == key, s[2], found);
+        }
+        found
+    }
+
+    /// Asks the CPU to fetch the window of `key` into cache, without waiting for it.
+    #[inline]
+    pub(crate) fn prefetch(&self, key: u64) {
+        if let Some(s) = self.slots.get(self.home(key)) {
+            prefetch(s);
+        }
+    }
+
+    /// Number of ids held.
+    #[cfg(test)]
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Bytes of slots.
+    pub(crate) fn bytes(&self) -> usize {
+        self.slots.len() * std::mem::size_of::<Slot>()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -472,6 +585,53 @@ mod tests {
                 .all(|(i, k)| m.get(*k) == Some(i as u32 + 1))
         );
         assert_eq!(c.get(keys[7]), Some(7), "a clone owns its slots");
+    }
+
+    #[test]
+    fn hot_map_holds_what_it_was_given_and_nothing_else() {
+        const NO: u32 = u32::MAX;
+        let keys: Vec<u64> = (0..HOT_MAX as u64 + 10)
+            .map(|i| twox_hash::XxHash3_64::oneshot(&i.to_le_bytes()))
+            .collect();
+        let hot = HotMap::new(
+            std::iter::once((0, 99)).chain(keys.iter().enumerate().map(|(i, k)| (*k, i as u32))),
+        );
+        // At a quarter full, a window of four is seldom full: all but a few are held.
+        assert!(
+            hot.len() <= HOT_MAX && hot.len() > HOT_MAX - 200,
+            "{}",
+            hot.len()
+        );
+        assert_eq!(hot.get_or(0, NO), NO, "id 0 is left out");
+        let mut held = 0;
+        for (i, k) in keys.iter().enumerate() {
+            let got = hot.get_or(*k, NO);
+            assert!(got == i as u32 || got == NO, "key {i}: {got}");
+            if i >= HOT_MAX {
+                assert_eq!(got, NO, "key {i} is past HOT_MAX");
+            }
+            held += usize::from(got != NO);
+        }
+        assert_eq!(held, hot.len());
+        assert_eq!(hot.get_or(12345, NO), NO);
+        assert_eq!(hot.get_or(u64::MAX, 7), 7);
+        assert!(
+            hot.bytes() <= (8 * HOT_MAX + 3) * 12,
+            "a quarter full, 12 bytes a slot"
+        );
+        let empty = HotMap::new(std::iter::empty());
+        assert_eq!(
+            (empty.get_or(5, NO), empty.len(), empty.bytes()),
+            (NO, 0, 0)
+        );
+        // Ids crowded into one home: the first HOT_WINDOW are held, the rest left out.
+        let crowded = HotMap::new((0..40u64).map(|i| (u64::MAX - i, i as u32)));
+        assert_eq!(crowded.len(), HOT_WINDOW);
+        assert!((0..HOT_WINDOW as u64).all(|i| crowded.get_or(u64::MAX - i, NO) == i as u32));
+        assert_eq!(crowded.get_or(u64::MAX - 39, NO), NO);
+        // A repeated id keeps its first value.
+        let twice = HotMap::new([(5, 1), (5, 2)]);
+        assert_eq!((twice.get_or(5, NO), twice.len()), (1, 1));
     }
 
     /// Ordered probing keeps the ids ascending along the array (the invariant every
