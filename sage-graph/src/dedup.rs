@@ -604,18 +604,29 @@ impl DedupIndex {
         }
         pending.truncate(missed);
         let map = self.token_of.reader();
-        // The large map is far larger than the caches and every lookup misses: keep the
-        // home slots of the next AHEAD ids on their way into cache while looking up
-        // one, so that many misses overlap and the lines arrive just before they are
-        // read.
-        for &k in pending.iter().take(AHEAD) {
-            map.prefetch(ids[k as usize].0);
+        // The large map is far larger than the caches and every lookup misses. Two
+        // lines of one id are read one after the other (its group's control bytes,
+        // then the slot they point to), so the lookups are a pipeline: the control
+        // bytes of the id AHEAD places on are asked for, those of the id AHEAD / 2 on
+        // (arrived by now) are read to ask for its slot, and this id's lines are in
+        // cache. Many misses overlap, and each line arrives just before it is read.
+        let id_at = |j: usize| pending.get(j).map(|&k| ids[k as usize].0);
+        for j in 0..AHEAD {
+            if let Some(id) = id_at(j) {
+                map.prefetch(id);
+            }
+            if let Some(id) = id_at(j.wrapping_sub(AHEAD / 2)) {
+                map.prefetch_slot(id);
+            }
         }
         for (j, &k) in pending.iter().enumerate() {
-            if let Some(&next) = pending.get(j + AHEAD) {
-                map.prefetch(ids[next as usize].0);
+            if let Some(id) = id_at(j + AHEAD) {
+                map.prefetch(id);
             }
-            out[k as usize] = map.get_or_prefetch_gap(ids[k as usize].0).unwrap_or(NONE);
+            if let Some(id) = id_at(j + AHEAD / 2) {
+                map.prefetch_slot(id);
+            }
+            out[k as usize] = map.get(ids[k as usize].0).unwrap_or(NONE);
         }
     }
 

@@ -2,40 +2,38 @@
 //!
 //! At 1e5 indexed screens the map holds millions of ids, far more than the caches, and a
 //! new screen looks up about 300 of them at random places: the index's insert time is
-//! mostly these cache misses. Three things keep them cheap:
+//! mostly these cache misses. What keeps them cheap:
 //!
-//! - **One cache line per lookup, usually.** An open-addressing table with the id and its
-//!   token side by side in a 12-byte slot, ordered (see [`TokenMap`]) so that a missing id
-//!   stops as early as a present one.
-//! - **Many misses in flight.** [`Reader::prefetch`] asks for the home slots of ids a
-//!   lookup will need a little later, so misses overlap instead of queueing.
-//! - **Few TLB misses.** The slots live in anonymous memory maps that ask the kernel for
-//!   transparent huge pages (`madvise(MADV_HUGEPAGE)`): with 4 KiB pages every lookup in a
-//!   100 MB table also misses the TLB and waits for a page walk, and the few page walkers
-//!   of a core become the bottleneck. The map is split into a few shards, each large
-//!   enough for 2 MiB pages at the sizes where it matters and small enough that growing
-//!   one (which briefly holds the old and the new slots) adds little to peak memory. The
-//!   advice is a hint: where huge pages are unavailable the map works the same, slower.
+//! - **The common ids apart.** Most of a new screen's paths are paths most screens
+//!   share; they are looked up first in a small [`HotMap`] that stays in cache, and only
+//!   the others come to the large map.
+//! - **Few lines per id, no shifting.** The large map ([`TokenMap`]) keeps a byte of
+//!   each id's hash per slot in a control array, sixteen slots to a group (as in
+//!   SwissTable): a lookup reads the 16 control bytes of its home group, compares them
+//!   all at once, and reads the one slot they point to; an id that is missing ends at
+//!   the group's first empty slot, where its insert writes it without moving any other.
+//! - **Many misses in flight.** [`Reader::prefetch`] asks for the control bytes of ids a
+//!   lookup will need a little later, and [`Reader::prefetch_slot`], once those have
+//!   arrived, for the slot they point to, so misses overlap instead of queueing.
+//! - **Few TLB misses.** Slots and control bytes live in anonymous memory maps that ask
+//!   the kernel for transparent huge pages (`madvise(MADV_HUGEPAGE)`): with 4 KiB pages
+//!   every lookup in a 100 MB table also misses the TLB and waits for a page walk, and
+//!   the few page walkers of a core become the bottleneck. The map is split into a few
+//!   shards, each large enough for 2 MiB pages at the sizes where it matters and small
+//!   enough that growing one (which briefly holds the old and the new slots) adds little
+//!   to peak memory. The advice is a hint: where huge pages are unavailable the map
+//!   works the same, slower.
 
 use memmap2::MmapMut;
 
-/// Overflow slots allocated after the home slots of a [`TokenMap`] (doubled whenever an
-/// insert finds them full).
-const OVERFLOW: usize = 64;
+/// Slots in a group of a [`TokenMap`] (the control bytes one SSE2 comparison covers).
+const GROUP: usize = 16;
 
-/// Slots from home that a lookup prefetches (two cache lines' worth: almost every id
-/// sits within them, and the overflow area keeps them inside the array).
-const PREFETCH_SLOTS: usize = 6;
-
-/// Highest load of a [`TokenMap`], in percent of its home slots.
+/// Highest load of a [`TokenMap`], in percent of its slots.
 const MAX_LOAD: usize = 90;
 
-/// A full [`TokenMap`] grows its home slots by this fraction (numerator, denominator).
+/// A full [`TokenMap`] grows its slots by this fraction (numerator, denominator).
 const GROWTH: (usize, usize) = (13, 10);
-
-/// Slots after a missing id's place that a lookup prefetches for its insert: the next
-/// two cache lines (the first is read by the lookup itself).
-const GAP_PREFETCH: [usize; 2] = [6, 11];
 
 /// Number of shards of a [`ShardedMap`] (the low bits of the id choose one).
 const SHARDS: usize = 16;
@@ -55,21 +53,27 @@ const HUGE_PAGE: usize = 2 << 20;
 /// Page size: smaller maps are made a whole number of these.
 const PAGE: usize = 4 << 10;
 
-/// Zeroed slots in an anonymous memory map that asks for transparent huge pages.
+/// Bytes a slot takes: the slot and its control byte.
+const SLOT_BYTES: usize = std::mem::size_of::<Slot>() + 1;
+
+/// Zeroed slots and control bytes in one anonymous memory map that asks for transparent
+/// huge pages: the slots first, then one control byte per slot.
 #[derive(Default)]
 struct SlotMem {
     map: Option<MmapMut>,
+    /// Number of slots (a whole number of groups).
+    n: usize,
 }
 
 impl SlotMem {
     /// The number of slots [`SlotMem::zeroed`] makes when asked for at least `n`: the
     /// memory is rounded up to whole pages (whole huge pages from 2 MiB on, which Linux
     /// then places on a huge-page boundary, so that all of it can be huge pages), and
-    /// every byte of it is used.
+    /// the rounding becomes more groups.
     fn capacity_for(n: usize) -> usize {
-        let bytes = n * std::mem::size_of::<Slot>();
+        let bytes = n.div_ceil(GROUP) * GROUP * SLOT_BYTES;
         let unit = if bytes >= HUGE_PAGE { HUGE_PAGE } else { PAGE };
-        bytes.div_ceil(unit) * unit / std::mem::size_of::<Slot>()
+        bytes.div_ceil(unit) * unit / (GROUP * SLOT_BYTES) * GROUP
     }
 
     /// At least `n` empty slots ([`SlotMem::capacity_for`] of them).
@@ -78,9 +82,10 @@ impl SlotMem {
     /// When the system cannot map the memory (out of memory, as for a `Vec`).
     fn zeroed(n: usize) -> SlotMem {
         if n == 0 {
-            return SlotMem { map: None };
+            return SlotMem { map: None, n: 0 };
         }
-        let bytes = Self::capacity_for(n) * std::mem::size_of::<Slot>();
+        let n = Self::capacity_for(n);
+        let bytes = (n * SLOT_BYTES).div_ceil(PAGE) * PAGE;
         let map = MmapMut::map_anon(bytes).unwrap_or_else(|e| {
             panic!("cannot allocate {bytes} bytes for the dedup index's token map: {e}")
         });
@@ -88,51 +93,59 @@ impl SlotMem {
         // works the same on 4 KiB pages.
         #[cfg(target_os = "linux")]
         let _ = map.advise(memmap2::Advice::HugePage);
-        SlotMem { map: Some(map) }
+        SlotMem { map: Some(map), n }
     }
 
-    fn slots(&self) -> &[Slot] {
+    /// The slots and the control bytes.
+    fn parts(&self) -> (&[Slot], &[u8]) {
+        let Some(map) = self.map.as_deref() else {
+            return (&[], &[]);
+        };
+        let (slots, rest) = map.split_at(self.n * std::mem::size_of::<Slot>());
         // Page-aligned memory of a whole number of slots: the cast cannot fail.
-        self.map.as_deref().map_or(&[], bytemuck::cast_slice)
+        (bytemuck::cast_slice(slots), &rest[..self.n])
     }
 
-    fn slots_mut(&mut self) -> &mut [Slot] {
-        self.map
-            .as_deref_mut()
-            .map_or(&mut [], bytemuck::cast_slice_mut)
+    fn parts_mut(&mut self) -> (&mut [Slot], &mut [u8]) {
+        let n = self.n;
+        let Some(map) = self.map.as_deref_mut() else {
+            return (&mut [], &mut []);
+        };
+        let (slots, rest) = map.split_at_mut(n * std::mem::size_of::<Slot>());
+        (bytemuck::cast_slice_mut(slots), &mut rest[..n])
     }
 }
 
-/// An open-addressing map from control-path id to dense token number: 12 bytes a slot
-/// (id and token side by side, so a lookup usually reads one cache line), *ordered*
-/// linear probing from `id * homes / 2^64` (the id is already a uniform 64-bit hash,
-/// and this home slot grows with the id), at most 85% full. Id 0 is kept aside so that
-/// 0 can mark empty slots.
+/// An open-addressing map from control-path id to dense token number, probed by groups
+/// of [`GROUP`] slots (SwissTable's layout, with linear probing over groups): a slot is
+/// 12 bytes (id and token side by side) and has a control byte, 0 when the slot is
+/// empty, else a byte of the id's hash from 1 to 255. An id's home group is
+/// `id * groups / 2^64` (the id is already a uniform 64-bit hash); its slot is in the
+/// first group from there, wrapping around, that either holds it or has an empty slot,
+/// and there the first empty one. Nothing is ever removed, so a lookup stops at the first
+/// group with an empty slot. At most [`MAX_LOAD`]% full. Id 0 is kept aside so that 0
+/// can mark empty slots.
 ///
-/// Ordered (Amble and Knuth's ordered hash table): the stored ids ascend along the
-/// array. Since the home slot of an id never decreases as the id grows, an id sits at or
-/// after its home with only occupied slots between, and a search stops at the first
-/// empty slot *or larger id*: a missing id costs about as few probes as a present one
-/// (with plain linear probing it costs several times more at this load, and a quarter
-/// of the lookups of a new screen are missing ids). The array does not wrap around: the
-/// slots after the last home slot take the overflow, and there are more of them when
-/// they run out. Growing is one sequential pass (the ids come out in order).
+/// A lookup reads one line of control bytes and, for an id that is there, the line of
+/// its slot (and another 1 time in 18 or so, for a byte that matches by chance); an
+/// insert writes the slot its lookup ended at, moving nothing.
 #[derive(Default)]
 pub(crate) struct TokenMap {
     mem: SlotMem,
-    homes: usize,
     len: usize,
     zero: Option<u32>,
 }
 
 impl Clone for TokenMap {
     fn clone(&self) -> Self {
-        let mut mem = SlotMem::zeroed(self.mem.slots().len());
-        debug_assert_eq!(mem.slots().len(), self.mem.slots().len());
-        mem.slots_mut().copy_from_slice(self.mem.slots());
+        let mut mem = SlotMem::zeroed(self.mem.n);
+        debug_assert_eq!(mem.n, self.mem.n);
+        let (slots, ctrl) = self.mem.parts();
+        let (to_slots, to_ctrl) = mem.parts_mut();
+        to_slots.copy_from_slice(slots);
+        to_ctrl.copy_from_slice(ctrl);
         TokenMap {
             mem,
-            homes: self.homes,
             len: self.len,
             zero: self.zero,
         }
@@ -143,33 +156,81 @@ impl std::fmt::Debug for TokenMap {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TokenMap")
             .field("len", &self.len)
-            .field("homes", &self.homes)
-            .field("slots", &self.mem.slots().len())
+            .field("slots", &self.mem.n)
             .field("zero", &self.zero)
             .finish_non_exhaustive()
     }
 }
 
-/// The home slot of `key` among `homes`: `key * homes / 2^64` (uniform for uniform keys,
-/// any `homes`, and never smaller for a larger key).
+/// The home group of `key` among `groups`: `key * groups / 2^64`.
 #[inline]
-fn home(key: u64, homes: usize) -> usize {
-    ((u128::from(key) * homes as u128) >> 64) as usize
+fn home_group(key: u64, groups: usize) -> usize {
+    ((u128::from(key) * groups as u128) >> 64) as usize
 }
 
-/// The slot holding `key`, or where it would go: the first slot at or after its home that
-/// is empty or holds an id `>= key` (`slots.len()` when none).
+/// The control byte of `key`: 1..=255, from bits the home group does not use.
 #[inline]
-fn position(slots: &[Slot], homes: usize, key: u64) -> usize {
-    let mut i = home(key, homes);
-    while let Some(s) = slots.get(i) {
-        let k = slot_key(s);
-        if k == 0 || k >= key {
-            return i;
-        }
-        i += 1;
+fn tag(key: u64) -> u8 {
+    // 255 values: a stray match in a group of 15 other ids 1 time in 17.
+    (((key >> 8) & 0xff) % 255) as u8 + 1
+}
+
+/// Bit `i` set where byte `i` of `group` is `byte`.
+#[inline]
+#[cfg(target_arch = "x86_64")]
+fn matches(group: &[u8; GROUP], byte: u8) -> u32 {
+    use safe_arch::{cmp_eq_mask_i8_m128i, load_unaligned_m128i, move_mask_i8_m128i};
+    let v = load_unaligned_m128i(group);
+    move_mask_i8_m128i(cmp_eq_mask_i8_m128i(
+        v,
+        safe_arch::set_splat_i8_m128i(byte as i8),
+    )) as u32
+}
+
+#[inline]
+#[cfg(not(target_arch = "x86_64"))]
+fn matches(group: &[u8; GROUP], byte: u8) -> u32 {
+    group
+        .iter()
+        .enumerate()
+        .fold(0, |m, (i, &c)| m | u32::from(c == byte) << i)
+}
+
+/// The control bytes of group `g`.
+#[inline]
+fn group_of(ctrl: &[u8], g: usize) -> &[u8; GROUP] {
+    ctrl[g * GROUP..g * GROUP + GROUP]
+        .try_into()
+        .unwrap_or(&[0; GROUP])
+}
+
+/// Where `key` is, `Ok(slot)`, or the slot an insert of it takes, `Err(slot)` (None for
+/// a full table, which the load limit never lets happen).
+#[inline]
+fn find(slots: &[Slot], ctrl: &[u8], key: u64) -> Option<Result<usize, usize>> {
+    let groups = slots.len() / GROUP;
+    if groups == 0 {
+        return None;
     }
-    i
+    let t = tag(key);
+    let mut g = home_group(key, groups);
+    for _ in 0..groups {
+        let group = group_of(ctrl, g);
+        let mut hits = matches(group, t);
+        while hits != 0 {
+            let i = g * GROUP + hits.trailing_zeros() as usize;
+            if slot_key(&slots[i]) == key {
+                return Some(Ok(i));
+            }
+            hits &= hits - 1;
+        }
+        let empty = matches(group, 0);
+        if empty != 0 {
+            return Some(Err(g * GROUP + empty.trailing_zeros() as usize));
+        }
+        g = if g + 1 == groups { 0 } else { g + 1 };
+    }
+    None
 }
 
 impl TokenMap {
@@ -179,9 +240,10 @@ impl TokenMap {
     }
 
     fn view(&self) -> View<'_> {
+        let (slots, ctrl) = self.mem.parts();
         View {
-            slots: self.mem.slots(),
-            homes: self.homes,
+            slots,
+            ctrl,
             zero: self.zero,
         }
     }
@@ -197,59 +259,46 @@ impl TokenMap {
         }
         // At most MAX_LOAD% full; growing by GROWTH keeps the load above
         // MAX_LOAD / GROWTH.
-        if (self.len + 1) * 100 > self.homes * MAX_LOAD {
-            self.rebuild((self.homes * GROWTH.0 / GROWTH.1).max(64), OVERFLOW);
+        if (self.len + 1) * 100 > self.mem.n * MAX_LOAD {
+            self.rebuild((self.mem.n * GROWTH.0 / GROWTH.1).max(4 * GROUP));
         }
         loop {
-            let homes = self.homes;
-            let slots = self.mem.slots_mut();
-            let i = position(slots, homes, key);
-            if let Some(s) = slots.get_mut(i)
-                && slot_key(s) == key
-            {
-                s[2] = val;
-                return;
+            let (slots, ctrl) = self.mem.parts_mut();
+            match find(slots, ctrl, key) {
+                Some(Ok(i)) => slots[i][2] = val,
+                Some(Err(i)) => {
+                    slots[i] = [key as u32, (key >> 32) as u32, val];
+                    ctrl[i] = tag(key);
+                    self.len += 1;
+                }
+                // A full table (the load limit keeps it from happening): grow.
+                None => {
+                    self.rebuild((self.mem.n * 2).max(4 * GROUP));
+                    continue;
+                }
             }
-            // Shift the larger ids up to the next empty slot.
-            if let Some(off) = slots[i..].iter().position(|s| slot_key(s) == 0) {
-                slots.copy_within(i..i + off, i + 1);
-                slots[i] = [key as u32, (key >> 32) as u32, val];
-                self.len += 1;
-                return;
-            }
-            // No empty slot up to the end: more overflow slots.
-            let overflow = slots.len() - homes;
-            self.rebuild(homes, overflow * 2);
+            return;
         }
     }
 
-    /// Moves every id into at least `homes` home slots (more when the memory's rounding
-    /// to whole pages leaves room) and `overflow` overflow slots.
-    fn rebuild(&mut self, homes: usize, mut overflow: usize) {
+    /// Moves every id into at least `n` slots (more when the memory's rounding to whole
+    /// pages leaves room).
+    fn rebuild(&mut self, n: usize) {
         let old = std::mem::take(&mut self.mem);
-        'sizes: loop {
-            let homes = SlotMem::capacity_for(homes + overflow) - overflow;
-            let mut mem = SlotMem::zeroed(homes + overflow);
-            let slots = mem.slots_mut();
-            // The ids ascend, so each goes to its home or just after the one before.
-            let mut next = 0usize;
-            for s in old.slots() {
-                let k = slot_key(s);
-                if k == 0 {
-                    continue;
-                }
-                let i = home(k, homes).max(next);
-                let Some(to) = slots.get_mut(i) else {
-                    overflow *= 2;
-                    continue 'sizes;
-                };
-                *to = *s;
-                next = i + 1;
+        let mut mem = SlotMem::zeroed(n);
+        let (slots, ctrl) = mem.parts_mut();
+        for s in old.parts().0 {
+            let k = slot_key(s);
+            if k == 0 {
+                continue;
             }
-            self.mem = mem;
-            self.homes = homes;
-            return;
+            // Every id is new to the table: its place is the first empty slot.
+            if let Some(Err(i)) = find(slots, ctrl, k) {
+                slots[i] = *s;
+                ctrl[i] = tag(k);
+            }
         }
+        self.mem = mem;
     }
 
     /// Replaces every value `v` with `f(v)`, in one pass over the slots.
@@ -257,7 +306,7 @@ impl TokenMap {
         if let Some(v) = &mut self.zero {
             *v = f(*v);
         }
-        for s in self.mem.slots_mut() {
+        for s in self.mem.parts_mut().0 {
             if slot_key(s) != 0 {
                 s[2] = f(s[2]);
             }
@@ -268,7 +317,8 @@ impl TokenMap {
     fn iter(&self) -> impl Iterator<Item = (u64, u32)> + '_ {
         self.zero.map(|v| (0, v)).into_iter().chain(
             self.mem
-                .slots()
+                .parts()
+                .0
                 .iter()
                 .filter(|s| slot_key(s) != 0)
                 .map(|s| (slot_key(s), s[2])),
@@ -276,7 +326,7 @@ impl TokenMap {
     }
 
     fn bytes(&self) -> usize {
-        std::mem::size_of_val(self.mem.slots())
+        self.mem.n * SLOT_BYTES
     }
 }
 
@@ -284,59 +334,51 @@ impl TokenMap {
 #[derive(Clone, Copy, Debug)]
 struct View<'a> {
     slots: &'a [Slot],
-    homes: usize,
+    ctrl: &'a [u8],
     zero: Option<u32>,
 }
 
 impl View<'_> {
-    /// The token of `key`, or the slot where it would go (`usize::MAX` for id 0 and for
-    /// an empty map).
+    /// The token of `key`, if present.
     #[inline]
-    fn find(&self, key: u64) -> Result<u32, usize> {
-        if key == 0 {
-            return self.zero.ok_or(usize::MAX);
-        }
-        if self.homes == 0 {
-            return Err(usize::MAX);
-        }
-        let i = position(self.slots, self.homes, key);
-        match self.slots.get(i) {
-            Some(s) if slot_key(s) == key => Ok(s[2]),
-            _ => Err(i),
-        }
-    }
-
-    #[cfg(test)]
     fn get(&self, key: u64) -> Option<u32> {
-        self.find(key).ok()
-    }
-
-    /// [`View::get`]; when `key` is missing, also prefetches the slots after its place,
-    /// which an insert of it shifts up to the next empty slot.
-    #[inline]
-    fn get_or_prefetch_gap(&self, key: u64) -> Option<u32> {
-        match self.find(key) {
-            Ok(t) => Some(t),
-            Err(i) => {
-                for ahead in GAP_PREFETCH {
-                    if let Some(s) = self.slots.get(i.saturating_add(ahead)) {
-                        prefetch(s);
-                    }
-                }
-                None
-            }
+        if key == 0 {
+            return self.zero;
+        }
+        match find(self.slots, self.ctrl, key) {
+            Some(Ok(i)) => Some(self.slots[i][2]),
+            _ => None,
         }
     }
 
+    /// Prefetches the control bytes of `key`'s home group.
     #[inline]
     fn prefetch(&self, key: u64) {
-        if self.homes == 0 {
+        let groups = self.slots.len() / GROUP;
+        if groups == 0 {
             return;
         }
-        let h = home(key, self.homes);
-        if let Some(s) = self.slots.get(h..h + PREFETCH_SLOTS) {
-            prefetch(&s[0]);
-            prefetch(&s[PREFETCH_SLOTS - 1]);
+        if let Some(c) = self.ctrl.get(home_group(key, groups) * GROUP) {
+            prefetch(c);
+        }
+    }
+
+    /// Reads `key`'s home group (which should be in cache by now) and prefetches the
+    /// slot it points to: the slot holding `key`, or the empty one an insert of it
+    /// takes (the first byte that matches, or the first empty slot, of the home group).
+    #[inline]
+    fn prefetch_slot(&self, key: u64) {
+        let groups = self.slots.len() / GROUP;
+        if groups == 0 {
+            return;
+        }
+        let g = home_group(key, groups);
+        let group = group_of(self.ctrl, g);
+        let m = matches(group, tag(key)) | matches(group, 0);
+        if m != 0 {
+            if let Some(s) = self.slots.get(g * GROUP + m.trailing_zeros() as usize) {
+                prefetch(s);
+            }
         }
     }
 }
@@ -427,22 +469,24 @@ pub(crate) struct Reader<'a> {
 }
 
 impl Reader<'_> {
-    #[cfg(test)]
+    /// The token of `key`, if present.
+    #[inline]
     pub(crate) fn get(&self, key: u64) -> Option<u32> {
         self.views[shard(key)].get(key)
     }
 
-    /// [`Reader::get`], also prefetching the slots an insert of a missing `key` moves.
-    #[inline]
-    pub(crate) fn get_or_prefetch_gap(&self, key: u64) -> Option<u32> {
-        self.views[shard(key)].get_or_prefetch_gap(key)
-    }
-
-    /// Asks the CPU to fetch the home slots of `key` into cache, without waiting for
-    /// them: many such requests are in flight at once.
+    /// Asks the CPU to fetch the control bytes of `key`'s home group into cache,
+    /// without waiting for them: many such requests are in flight at once.
     #[inline]
     pub(crate) fn prefetch(&self, key: u64) {
         self.views[shard(key)].prefetch(key);
+    }
+
+    /// Once the control bytes [`Reader::prefetch`] asked for are in, asks for the slot
+    /// they point to (the one holding `key`, or the one an insert of it writes).
+    #[inline]
+    pub(crate) fn prefetch_slot(&self, key: u64) {
+        self.views[shard(key)].prefetch_slot(key);
     }
 }
 
@@ -634,42 +678,50 @@ mod tests {
         assert_eq!((twice.get_or(5, NO), twice.len()), (1, 1));
     }
 
-    /// Ordered probing keeps the ids ascending along the array (the invariant every
-    /// early stop relies on) and every slot at or after its home.
-    fn assert_ordered(m: &TokenMap) {
-        let mut last = 0u64;
-        for (i, s) in m.mem.slots().iter().enumerate() {
+    /// Every id sits where a lookup finds it: in the first group from its home that
+    /// holds it or has an empty slot (none of the groups before it has one), with its
+    /// tag in the control bytes; and the control bytes mark exactly the used slots.
+    fn assert_placed(m: &TokenMap) {
+        let (slots, ctrl) = m.mem.parts();
+        let groups = slots.len() / GROUP;
+        for (i, s) in slots.iter().enumerate() {
             let k = slot_key(s);
-            if k != 0 {
-                assert!(k > last, "ids out of order at slot {i}");
-                assert!(home(k, m.homes) <= i, "id before its home at slot {i}");
-                last = k;
+            assert_eq!(ctrl[i] == 0, k == 0, "control byte of slot {i}");
+            if k == 0 {
+                continue;
+            }
+            assert_eq!(ctrl[i], tag(k), "tag of slot {i}");
+            let mut g = home_group(k, groups);
+            while g != i / GROUP {
+                assert_eq!(matches(group_of(ctrl, g), 0), 0, "an empty slot before {i}");
+                g = (g + 1) % groups;
             }
         }
     }
 
     proptest! {
-        /// The ordered map agrees with a `HashMap` through inserts, overwrites and
-        /// growth, for uniform ids and for ids crowded into the last home slots (which
-        /// overflow past the end of the array, where it adds slots).
+        /// The map agrees with a `HashMap` through inserts, overwrites and growth, for
+        /// uniform ids, for ids crowded into the last home group (whose probes wrap
+        /// around to the first) and for ids with the same tag.
         #[test]
         fn agrees_with_a_hash_map(
-            ops in proptest::collection::vec((any::<u64>(), any::<u32>(), 0u8..4), 1..600),
+            ops in proptest::collection::vec((any::<u64>(), any::<u32>(), 0u8..5), 1..600),
         ) {
             let mut m = TokenMap::default();
             let mut want = std::collections::HashMap::new();
             for (raw, val, kind) in ops {
                 let key = match kind {
                     0 => raw,
-                    1 => u64::MAX - (raw % 512), // crowded at the end: overflow
+                    1 => u64::MAX - (raw % 512), // crowded at the end: wrap around
                     2 => raw % 8,                 // crowded at the start, with id 0
+                    3 => (raw & !0xff00) | 0x4200, // one tag for all
                     _ => want.keys().next().copied().unwrap_or(raw), // an overwrite
                 };
                 m.insert(key, val);
                 want.insert(key, val);
                 prop_assert_eq!(m.get(key), Some(val));
             }
-            assert_ordered(&m);
+            assert_placed(&m);
             for (k, v) in &want {
                 prop_assert_eq!(m.get(*k), Some(*v));
             }
