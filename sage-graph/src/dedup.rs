@@ -905,7 +905,7 @@ impl DedupIndex {
     }
 
     /// Recomputes the token order from the current document frequencies (rarest first,
-    /// ties by path id), renumbers the tokens in that order and rebuilds the postings.
+    /// ties in the order of the tokens before), renumbers the tokens in that order and rebuilds the postings.
     /// Called automatically when the index doubles (from 256 entries on); call it after a
     /// bulk load to make later queries fast.
     ///
@@ -919,34 +919,32 @@ impl DedupIndex {
                 df[self.token_at_rank(*r) as usize] += 1;
             }
         }
-        // (df, path id, old token) sorted: the new token number is the position.
-        let mut order: Vec<(u32, u64, u32)> = self
-            .token_of
+        // (df, old token) sorted, packed in one word (half the memory of a tuple with
+        // the path id, at the re-freeze that sets the index's peak): the new token
+        // number is the position.
+        let mut order: Vec<u64> = df
             .iter()
-            .map(|(k, t)| (df[t as usize], k, t))
+            .enumerate()
+            .map(|(t, &d)| u64::from(d) << 32 | t as u64)
             .collect();
         drop(df);
         order.sort_unstable();
         let mut new_tok = vec![0u32; ntok];
-        for (pos, (_, _, t)) in order.iter().enumerate() {
-            new_tok[*t as usize] = pos as u32;
+        for (pos, key) in order.iter().enumerate() {
+            new_tok[(key & u64::from(u32::MAX)) as usize] = pos as u32;
         }
         // The most frequent tokens (the last ones), if in two or more sets, are hot.
         let hot = order
             .iter()
             .rev()
             .take(HOT_MAX)
-            .take_while(|(df, _, _)| *df >= 2)
+            .take_while(|key| *key >> 32 >= 2)
             .count();
-        self.hot_from = (ntok - hot) as u32;
-        self.hot = HotMap::new(
-            order[ntok - hot..]
-                .iter()
-                .zip(self.hot_from..)
-                .map(|((_, id, _), tok)| (*id, tok)),
-        );
         drop(order);
+        self.hot_from = (ntok - hot) as u32;
         self.token_of.remap_values(|t| new_tok[t as usize]);
+        let hot_from = self.hot_from;
+        self.hot = HotMap::new(self.token_of.iter().filter(|(_, t)| *t >= hot_from));
         // Map every entry's ranks through old token -> new token -> new rank.
         let old_frozen = self.frozen;
         let old_rank_to_tok = |r: u32| {
