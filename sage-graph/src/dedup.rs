@@ -375,8 +375,9 @@ struct Entry {
 /// (paths first seen since then rank as rarest), so common paths such as an app's root
 /// layout sit at the end of every set and out of the prefixes.
 ///
-/// Memory: per indexed path 4 bytes; per distinct path 17-21 bytes (a 12-byte map
-/// slot at 69-90% load, a 4-byte first posting); further postings 4-8 bytes each.
+/// Memory: per indexed path 4 bytes; per distinct path 18-23 bytes (a 12-byte map
+/// slot and its control byte at 69-90% load, a 4-byte first posting); further postings
+/// 4-8 bytes each; and a fixed 768 KiB for the map of the most frequent paths.
 ///
 /// The answers are exactly those of [`DedupIndex::brute_force`] (proven by property
 /// tests): the order affects speed only.
