@@ -292,8 +292,11 @@ impl TokenMap {
             if k == 0 {
                 continue;
             }
-            // Every id is new to the table: its place is the first empty slot.
-            if let Some(Err(i)) = find(slots, ctrl, k) {
+            // Every id is new to the table, and `n` is more than their number (the
+            // callers grow it): its place is the first empty slot.
+            let place = find(slots, ctrl, k);
+            debug_assert!(matches!(place, Some(Err(_))), "rebuild into too few slots");
+            if let Some(Err(i)) = place {
                 slots[i] = *s;
                 ctrl[i] = tag(k);
             }
@@ -456,7 +459,8 @@ impl ShardedMap {
         self.shards.iter().flat_map(TokenMap::iter)
     }
 
-    /// Bytes of slots (the memory maps round each up to whole pages).
+    /// Bytes of slots and control bytes (the memory maps round each shard's up to whole
+    /// pages).
     pub(crate) fn bytes(&self) -> usize {
         self.shards.iter().map(TokenMap::bytes).sum()
     }
@@ -512,7 +516,6 @@ pub(crate) struct HotMap {
     slots: Vec<Slot>,
     /// `64 - log2(homes)`: the home of an id is `id >> shift`.
     shift: u32,
-    len: usize,
 }
 
 /// Most ids a [`HotMap`] holds.
@@ -537,7 +540,6 @@ impl HotMap {
         let mut map = HotMap {
             slots: vec![[0; 3]; homes + HOT_WINDOW - 1],
             shift: 64 - homes.trailing_zeros(),
-            len: 0,
         };
         for (key, val) in pairs {
             let h = map.home(key);
@@ -547,7 +549,6 @@ impl HotMap {
             }
             if let Some(s) = window.iter_mut().find(|s| slot_key(s) == 0) {
                 *s = [key as u32, (key >> 32) as u32, val];
-                map.len += 1;
             }
         }
         map
@@ -585,7 +586,7 @@ impl HotMap {
     /// Number of ids held.
     #[cfg(test)]
     pub(crate) fn len(&self) -> usize {
-        self.len
+        self.slots.iter().filter(|s| slot_key(s) != 0).count()
     }
 
     /// Bytes of slots.
