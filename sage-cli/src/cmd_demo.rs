@@ -63,8 +63,9 @@ pub enum DemoCommand {
     long_about = "Runs the whole `sage demo` pipeline (generate, drift, explore, priors, perturb, \
 dataset, offline and online evaluation) with small budgets over many generated apps: app i of \
 N has seed FIRST_SEED+i and MIN+(MAX-MIN)*i/(N-1) functional screens, so sizes run from the \
-smallest to the largest and each seed is another app (the generator picks an app's shape from \
-its seed).\n\
+smallest to the largest and each seed is another app; app i has archetype i mod 6 of tabs, \
+drawer, onboarding, login-first, utility, webview (see `sage sim generate --help`), so every \
+six consecutive apps cover every archetype.\n\
 \n\
 Prints one line per app as it finishes: the stage reached (`done` when it went through every \
 stage), the screens of SAGE's graph, the launch overlays in front of its entry screen, and the \
@@ -118,6 +119,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<Outcome> {
         screens: args.screens,
         bootstrap: args.bootstrap,
         tasks: args.tasks,
+        archetype: sage_explore::Archetype::Tabs,
     };
     let summary = run_demo(&cfg)?;
     if args.json {

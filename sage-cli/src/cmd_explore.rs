@@ -8,8 +8,8 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 use sage_explore::{
-    Budgets, Device, FaultConfig, FaultKind, Policy, SimApp, SimRunReport, SimRunSettings,
-    explore_sim, generate, load_run, recorded_settings,
+    Archetype, ArchetypeChoice, Budgets, Device, FaultConfig, FaultKind, Policy, SimApp,
+    SimRunReport, SimRunSettings, explore_sim, load_run, recorded_settings,
 };
 use serde_json::json;
 
@@ -37,6 +37,8 @@ Policies:
 
 Apps:
   sim:gen:SEED  a generated simulated app (deterministic per seed)
+  sim:gen:ARCHETYPE:SEED  one of another structure: tabs, drawer, onboarding,
+                login-first, utility, webview, or mixed (by seed)
   sim:PATH      a simulated app model (app.json, see `sage sim generate`)
 
 Outputs in --out DIR: graph.json, curve.csv (one row per step), events.jsonl (every \
@@ -149,7 +151,7 @@ struct RunArgs {
 
 #[derive(Debug, clap::Args)]
 #[command(
-    after_help = "Examples:\n  sage explore compare\n  sage explore compare --apps 10 --screens 400 --steps 600 --json\n  sage explore compare --apps 3 --screens 120 --policies sage,dfs-greedy"
+    after_help = "Examples:\n  sage explore compare\n  sage explore compare --apps 10 --screens 400 --steps 600 --json\n  sage explore compare --apps 6 --archetype login-first --policies sage,bfs-greedy,oracle\n  sage explore compare --apps 3 --screens 120 --policies sage,dfs-greedy"
 )]
 struct CompareArgs {
     /// Number of generated apps (seeds 1..=N).
@@ -164,6 +166,11 @@ struct CompareArgs {
     /// Functional screens per generated app.
     #[arg(long, default_value_t = 400)]
     screens: usize,
+    /// The apps' structure: `mixed` (app N gets the archetype seed N picks: apps 1-6
+    /// are tabs, drawer, onboarding, login-first, utility, webview, then again) or one
+    /// archetype for all (see `sage sim generate --help`).
+    #[arg(long, value_name = "NAME", default_value = "mixed", value_parser = parse_archetype)]
+    archetype: ArchetypeChoice,
     /// Policies to compare (comma-separated); `dfs-greedy-random` and
     /// `bfs-greedy-random` are the greedy baselines with DroidBot's `-random`.
     #[arg(long, value_delimiter = ',', value_parser = parse_variant, default_value = "sage,dfs-greedy,bfs-greedy,dfs-greedy-random,bfs-greedy-random,random,oracle")]
@@ -387,13 +394,13 @@ pub enum OpenedDevice {
 /// Loads the app of `app_spec` (`sim:gen:SEED`, `sim:PATH`).
 fn load_sim_app(spec: &str) -> anyhow::Result<Arc<SimApp>> {
     let Some(rest) = spec.strip_prefix("sim:") else {
-        bail!("--app {spec:?}: expected sim:gen:SEED or sim:PATH");
+        bail!("--app {spec:?}: expected sim:gen:SEED, sim:gen:ARCHETYPE:SEED or sim:PATH");
     };
-    let app = if let Some(seed) = rest.strip_prefix("gen:") {
-        let seed: u64 = seed
-            .parse()
-            .with_context(|| format!("--app {spec:?}: the seed {seed:?} is not a number"))?;
-        generate(seed, sage_explore::DEFAULT_SCREENS).with_context(|| format!("--app {spec:?}"))?
+    let app = if let Some(g) = rest.strip_prefix("gen:") {
+        let (archetype, seed) =
+            sage_explore::parse_gen_spec(g).with_context(|| format!("--app {spec:?}"))?;
+        sage_explore::generate_as(seed, sage_explore::DEFAULT_SCREENS, archetype)
+            .with_context(|| format!("--app {spec:?}"))?
     } else {
         SimApp::load(Path::new(rest)).with_context(|| format!("--app {spec:?}"))?
     };
@@ -596,10 +603,15 @@ struct Cell {
 fn run_cell(
     app_seed: u64,
     screens: Option<usize>,
+    archetype: Archetype,
     settings: &SimRunSettings,
 ) -> anyhow::Result<Cell> {
-    let app = generate(app_seed, screens.unwrap_or(sage_explore::DEFAULT_SCREENS))
-        .with_context(|| format!("generating app {app_seed}"))?;
+    let app = sage_explore::generate_as(
+        app_seed,
+        screens.unwrap_or(sage_explore::DEFAULT_SCREENS),
+        archetype,
+    )
+    .with_context(|| format!("generating app {app_seed} ({archetype})"))?;
     let t = Instant::now();
     let (_, report) = explore_sim(
         Arc::new(app),
@@ -625,6 +637,10 @@ fn mark(r: &SimRunReport, step: u64) -> (u64, u64) {
         .map_or((r.truth_screens_visited, r.unique_screens), |m| {
             (m.truth_visited, m.unique_screens)
         })
+}
+
+fn parse_archetype(s: &str) -> Result<ArchetypeChoice, String> {
+    ArchetypeChoice::parse(s).map_err(|e| e.to_string())
 }
 
 fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
@@ -656,7 +672,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
             let mut s = SimRunSettings::new(v.policy, c.seed, c.steps);
             s.marks.clone_from(&marks);
             s.droidbot_random = v.random;
-            let r = run_cell(*a, Some(c.screens), &s).map(|mut cell| {
+            let r = run_cell(*a, Some(c.screens), c.archetype.of(*a), &s).map(|mut cell| {
                 cell.variant = Some(*v);
                 cell
             });
@@ -722,6 +738,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                 let r = &cell.report;
                 json!({
                     "app": cell.app,
+                    "archetype": c.archetype.of(cell.app).name(),
                     "policy": cell.variant.map_or_else(|| r.policy.name().to_string(), Variant::name),
                     "truth_screens_total": r.truth_screens_total,
                     "at": marks.iter().map(|m| {
@@ -741,6 +758,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
         print_json(&json!({
             "apps": c.apps,
             "screens": c.screens,
+            "archetype": c.archetype.name(),
             "steps": c.steps,
             "seed": c.seed,
             "runs": rows,
@@ -752,18 +770,19 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
     let head: Vec<String> = marks.iter().map(|m| format!("truth@{m}")).collect();
     let uhead: Vec<String> = marks.iter().map(|m| format!("uniq@{m}")).collect();
     println!(
-        "| app | policy | reachable | {} | {} | dedup P | dedup R | restarts | s |",
+        "| app | archetype | policy | reachable | {} | {} | dedup P | dedup R | restarts | s |",
         head.join(" | "),
         uhead.join(" | ")
     );
-    println!("|{}", "---|".repeat(7 + 2 * marks.len()));
+    println!("|{}", "---|".repeat(8 + 2 * marks.len()));
     for cell in &cells {
         let r = &cell.report;
         let t: Vec<String> = marks.iter().map(|m| mark(r, *m).0.to_string()).collect();
         let u: Vec<String> = marks.iter().map(|m| mark(r, *m).1.to_string()).collect();
         println!(
-            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {} | {:.2} |",
+            "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {} | {:.2} |",
             cell.app,
+            c.archetype.of(cell.app),
             cell.variant
                 .map_or_else(|| r.policy.name().to_string(), Variant::name),
             r.truth_screens_total,
@@ -805,10 +824,11 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
     }
     println!();
     println!(
-        "{} runs ({} apps of {} screens, {} steps, seed {}) in {total_seconds:.1}s",
+        "{} runs ({} apps of {} screens, archetype {}, {} steps, seed {}) in {total_seconds:.1}s",
         cells.len(),
         c.apps,
         c.screens,
+        c.archetype.name(),
         c.steps,
         c.seed
     );
@@ -833,7 +853,7 @@ fn faults(f: &FaultsArgs) -> anyhow::Result<Outcome> {
         .map(|(a, ci)| {
             let mut s = SimRunSettings::new(Policy::Sage, f.seed, f.steps);
             s.faults = configs[*ci].1;
-            let r = run_cell(*a, None, &s).map(|cell| (*a, *ci, cell));
+            let r = run_cell(*a, None, Archetype::Tabs, &s).map(|cell| (*a, *ci, cell));
             bar.inc(1);
             r
         })

@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sage_explore::{
     DEFAULT_SCREENS, Device, DriftSettings, FaultConfig, ScreenKind, ScreenRole, Section, SimApp,
-    SimDevice, SimTruth, drift, generate,
+    SimDevice, SimTruth, drift,
 };
 use sage_graph::{Action, Screen, Target};
 use serde_json::json;
@@ -25,13 +25,16 @@ ways real apps are hard: dynamic feeds, long homogeneous lists, ads and promo ov
 tabs and drawers, BACK quirks, login walls, a first-run permission dialog, crashes and slow \
 screens; and it injects device faults on demand (--faults).
 
-Apps are given as `sim:gen:SEED` (generated on the fly with the default size) or \
+Apps are given as `sim:gen:SEED` or `sim:gen:ARCHETYPE:SEED` (generated on the fly with \
+the default size) or \
 `sim:PATH` / `PATH` (an app.json). See docs/simulator.md.";
 
 const EXAMPLES: &str = "\
 Examples:
   sage sim generate --seed 7 --out app.json
   sage sim generate --seed 7 --screens 250 --out big.json --json
+  sage sim generate --seed 7 --archetype login-first --out login.json
+  sage sim info sim:gen:utility:7
   sage sim generate --seed 7 --out calm.json --realism dynamic_content=off,crashes=off
   sage sim drift app.json --seed 1 --out app_v2.json          # also writes app_v2.drift.json
   sage sim info sim:gen:7
@@ -67,7 +70,9 @@ Generate an app: bottom tabs and a navigation drawer, a feed whose cards open on
 template, search with results, a settings tree 3-5 levels deep, feature areas with lists, \
 detail pages, forms and dialogs, a sign-in wall with screens behind it, promo overlays, ad \
 cards and banners, and the quirks (slow, crashy, BACK-to-home screens). About N functional \
-screens (default 120) in 10-40 activities. The same seed and N give byte-identical files.";
+screens (default 120) in 10-40 activities. --archetype picks another structure (no \
+bottom navigation, onboarding, login-first, utility, webview; docs/simulator.md). The same \
+seed, N and archetype give byte-identical files.";
 
 /// Arguments of `sage sim generate`.
 #[derive(Debug, clap::Args)]
@@ -91,6 +96,13 @@ struct GenerateArgs {
     /// Simulated seconds each device action takes (1-600; default 3).
     #[arg(long, value_name = "S")]
     seconds_per_action: Option<u32>,
+    /// The app's structure: tabs (bottom navigation, the default), drawer (no bottom
+    /// navigation), onboarding (pages before home on the first start), login-first (a
+    /// welcome screen with sign-in and a guest path on every start), utility (tools,
+    /// settings and forms; no feed), webview (articles in a web view), or mixed (the
+    /// archetype the seed picks: seeds 1-6 are the six in this order, then again).
+    #[arg(long, value_name = "NAME", default_value = "tabs")]
+    archetype: String,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -195,11 +207,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<Outcome> {
 /// Loads `sim:gen:SEED`, `sim:PATH` or `PATH`.
 fn load(spec: &str) -> anyhow::Result<SimApp> {
     let rest = spec.strip_prefix("sim:").unwrap_or(spec);
-    if let Some(seed) = rest.strip_prefix("gen:") {
-        let seed: u64 = seed
-            .parse()
-            .with_context(|| format!("app {spec:?}: the seed {seed:?} is not a number"))?;
-        return generate(seed, DEFAULT_SCREENS).with_context(|| format!("app {spec:?}"));
+    if let Some(g) = rest.strip_prefix("gen:") {
+        let (archetype, seed) =
+            sage_explore::parse_gen_spec(g).with_context(|| format!("app {spec:?}"))?;
+        return sage_explore::generate_as(seed, DEFAULT_SCREENS, archetype)
+            .with_context(|| format!("app {spec:?}"));
     }
     SimApp::load(Path::new(rest)).with_context(|| format!("loading the app {spec:?}"))
 }
@@ -225,6 +237,7 @@ fn summary(app: &SimApp) -> serde_json::Value {
         "package": app.package,
         "label": app.label,
         "seed": app.seed,
+        "archetype": app.archetype.name(),
         "screens": app.screens.len(),
         "functional_screens": app.functional_screens(),
         "reachable_without_credentials": reach.len(),
@@ -242,7 +255,10 @@ fn summary(app: &SimApp) -> serde_json::Value {
 }
 
 fn run_generate(a: &GenerateArgs) -> anyhow::Result<Outcome> {
-    let mut app = generate(a.seed, a.screens)?;
+    let archetype = sage_explore::ArchetypeChoice::parse(&a.archetype)
+        .context("--archetype")?
+        .of(a.seed);
+    let mut app = sage_explore::generate_as(a.seed, a.screens, archetype)?;
     if let Some(spec) = &a.realism {
         app.realism.apply_spec(spec).context("--realism")?;
     }

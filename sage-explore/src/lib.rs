@@ -19,11 +19,12 @@ pub use entry::{
 };
 // simulator re-exports (sim/):
 pub use sim::{
-    BackRule, Control, ControlClass, DEFAULT_SCREENS, DRIFT_LOG_FORMAT_VERSION, DriftChange,
-    DriftLog, DriftSettings, Effect, FaultConfig, FaultCounters, FaultKind, Field, ItemTemplate,
-    KEYCODE_BACK, KEYCODE_DEL, KEYCODE_ENTER, KEYCODE_HOME, MAX_SCREENS, MIN_SCREENS, OracleDevice,
-    OracleTarget, OracleView, Realism, SIM_FORMAT_VERSION, ScreenKind, ScreenRole, Section, SimApp,
-    SimDevice, SimScreen, SimTruth, TextContent, TruthScreen, drift, generate, obfuscated,
+    Archetype, ArchetypeChoice, BackRule, Control, ControlClass, DEFAULT_SCREENS,
+    DRIFT_LOG_FORMAT_VERSION, DriftChange, DriftLog, DriftSettings, Effect, FaultConfig,
+    FaultCounters, FaultKind, Field, Intro, ItemTemplate, KEYCODE_BACK, KEYCODE_DEL, KEYCODE_ENTER,
+    KEYCODE_HOME, MAX_SCREENS, MIN_SCREENS, OracleDevice, OracleTarget, OracleView, Realism,
+    SIM_FORMAT_VERSION, ScreenKind, ScreenRole, Section, SimApp, SimDevice, SimScreen, SimTruth,
+    TextContent, TruthScreen, drift, generate, generate_as, obfuscated, parse_gen_spec,
 };
 // explorer re-exports (explorer/):
 pub use explorer::{

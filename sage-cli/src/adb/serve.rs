@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::{Context as _, bail};
-use sage_explore::{FaultConfig, SimApp, SimDevice, generate};
+use sage_explore::{FaultConfig, SimApp, SimDevice};
 use serde_json::json;
 
 use std::io::Write as _;
@@ -60,11 +60,10 @@ pub fn load_app(spec: &str) -> anyhow::Result<SimApp> {
     let Some(rest) = spec.strip_prefix("sim:") else {
         bail!("--app {spec:?}: expected sim:gen:SEED or sim:PATH");
     };
-    if let Some(seed) = rest.strip_prefix("gen:") {
-        let seed: u64 = seed
-            .parse()
-            .with_context(|| format!("--app {spec:?}: the seed {seed:?} is not a number"))?;
-        return generate(seed, sage_explore::DEFAULT_SCREENS)
+    if let Some(g) = rest.strip_prefix("gen:") {
+        let (archetype, seed) =
+            sage_explore::parse_gen_spec(g).with_context(|| format!("--app {spec:?}"))?;
+        return sage_explore::generate_as(seed, sage_explore::DEFAULT_SCREENS, archetype)
             .with_context(|| format!("--app {spec:?}"));
     }
     SimApp::load(Path::new(rest)).with_context(|| format!("--app {spec:?}"))

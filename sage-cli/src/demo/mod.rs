@@ -60,6 +60,8 @@ pub struct DemoConfig {
     pub bootstrap: usize,
     /// Online tasks.
     pub tasks: usize,
+    /// The generated app's structure.
+    pub archetype: sage_explore::Archetype,
 }
 
 /// One exploration run of the table: policy x app.
@@ -110,8 +112,13 @@ pub fn run_demo_tracked(
 
     // 1. The apps: v1 and a drifted v2.
     let t = Instant::now();
-    let v1 = sage_explore::generate(cfg.seed, cfg.screens)
-        .with_context(|| format!("generating an app from seed {}", cfg.seed))?;
+    let v1 =
+        sage_explore::generate_as(cfg.seed, cfg.screens, cfg.archetype).with_context(|| {
+            format!(
+                "generating an app from seed {} ({})",
+                cfg.seed, cfg.archetype
+            )
+        })?;
     reached.stage = "drift";
     let (v2, drift_log) =
         sage_explore::drift(&v1, cfg.seed, &sage_explore::DriftSettings::default())

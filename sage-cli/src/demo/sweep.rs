@@ -3,8 +3,9 @@
 //!
 //! App `i` of `n` has seed `first_seed + i` and `min + (max - min) * i / (n - 1)`
 //! functional screens, so the sizes run from the smallest to the largest and every seed
-//! is a different app (the generator picks the app's shape from the seed, so shapes the
-//! generator gains are swept without a change here).
+//! is a different app (the generator picks the app's details from the seed). App `i`
+//! has archetype `Archetype::ALL[i % 6]`, so any six consecutive apps cover every
+//! archetype.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -41,6 +42,8 @@ pub struct SweepRow {
     pub seed: u64,
     /// Functional screens asked of the generator.
     pub screens: usize,
+    /// The app's archetype.
+    pub archetype: sage_explore::Archetype,
     /// How far the run got, with its counts.
     pub reached: Reached,
     /// The error chain when the run did not finish.
@@ -60,6 +63,7 @@ impl SweepRow {
         serde_json::json!({
             "seed": self.seed,
             "screens_asked": self.screens,
+            "archetype": self.archetype.name(),
             "stage": self.reached.stage,
             "finished": self.finished(),
             "graph_screens": self.reached.screens,
@@ -110,12 +114,19 @@ pub fn screens_of(cfg: &SweepConfig, i: usize) -> usize {
     cfg.min_screens + (span * i + (cfg.apps - 1) / 2) / (cfg.apps - 1)
 }
 
+/// The archetype of app `i` of a sweep: every archetype in turn.
+pub fn archetype_of(i: usize) -> sage_explore::Archetype {
+    let all = sage_explore::Archetype::ALL;
+    all[i % all.len()]
+}
+
 /// Runs the sweep, calling `each` with every row as soon as its app is done.
 pub fn run_sweep(cfg: &SweepConfig, mut each: impl FnMut(&SweepRow)) -> Vec<SweepRow> {
     let mut rows = Vec::with_capacity(cfg.apps);
     for i in 0..cfg.apps {
         let seed = cfg.first_seed + i as u64;
         let screens = screens_of(cfg, i);
+        let archetype = archetype_of(i);
         let dir = cfg.out.join(format!("app-{seed}-{screens}"));
         let demo = DemoConfig {
             out: dir.clone(),
@@ -124,6 +135,7 @@ pub fn run_sweep(cfg: &SweepConfig, mut each: impl FnMut(&SweepRow)) -> Vec<Swee
             screens,
             bootstrap: cfg.bootstrap,
             tasks: cfg.tasks,
+            archetype,
         };
         let mut reached = Reached::default();
         let t = Instant::now();
@@ -131,6 +143,7 @@ pub fn run_sweep(cfg: &SweepConfig, mut each: impl FnMut(&SweepRow)) -> Vec<Swee
         let row = SweepRow {
             seed,
             screens,
+            archetype,
             reached,
             error: result.err().map(|e| format!("{e:#}")),
             seconds: t.elapsed().as_secs_f64(),
@@ -170,5 +183,11 @@ mod tests {
         assert_eq!(sizes[49], 400);
         assert!(sizes.windows(2).all(|w| w[0] < w[1]), "{sizes:?}");
         assert_eq!(screens_of(&cfg(1), 0), 40);
+    }
+
+    #[test]
+    fn six_consecutive_apps_cover_every_archetype() {
+        let seen: std::collections::BTreeSet<_> = (3..9).map(archetype_of).collect();
+        assert_eq!(seen.len(), sage_explore::Archetype::ALL.len());
     }
 }

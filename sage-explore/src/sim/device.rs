@@ -249,6 +249,9 @@ pub struct SimDevice {
     pub(crate) content_epoch: u32,
     /// Cold starts of the app so far.
     cold_starts: u32,
+    /// The user reached the launch screen once (the app stores it in its data, which
+    /// restarts keep): an intro without `every_start` is not shown again.
+    intro_done: bool,
     disconnected: u32,
     last_dump: Option<(String, TruthScreen)>,
     observed: Option<TruthScreen>,
@@ -299,6 +302,7 @@ impl SimDevice {
             feeds: BTreeMap::new(),
             content_epoch: 0,
             cold_starts: 0,
+            intro_done: false,
             disconnected: 0,
             last_dump: None,
             observed: None,
@@ -608,8 +612,32 @@ impl SimDevice {
 
     fn launcher_activity(&self) -> String {
         self.app
-            .screen(&self.app.launch)
+            .screen(self.app.first_screen())
             .map_or_else(String::new, |s| s.activity.clone())
+    }
+
+    /// The screen a new task of the app opens on: the intro while it is due, else the
+    /// launch screen.
+    pub(crate) fn start_screen(&self) -> &str {
+        match &self.app.intro {
+            Some(i) if i.every_start || !self.intro_done => &i.screen,
+            _ => &self.app.launch,
+        }
+    }
+
+    /// Whether screen `screen` belongs to the intro flow (it shares the intro's
+    /// activity, which is not the launch screen's).
+    fn in_intro(&self, screen: u32) -> bool {
+        let Some(intro) = &self.app.intro else {
+            return false;
+        };
+        let act = |id: &str| self.app.screen(id).map(|s| s.activity.as_str());
+        let this = self
+            .app
+            .screens
+            .get(screen as usize)
+            .map(|s| s.activity.as_str());
+        this.is_some() && this == act(&intro.screen) && this != act(&self.app.launch)
     }
 
     fn kill(&mut self) {
@@ -640,7 +668,7 @@ impl SimDevice {
         }
         self.alive = true;
         self.stack.clear();
-        if let Some(&l) = self.index.get(self.app.launch.as_str()) {
+        if let Some(&l) = self.index.get(self.start_screen()) {
             self.enter(l, 0);
         }
         if self.realism.permission_dialog && !self.permission_answered {
@@ -649,6 +677,9 @@ impl SimDevice {
     }
 
     fn enter(&mut self, screen: u32, arg: u32) {
+        if !self.intro_done && self.index.get(self.app.launch.as_str()) == Some(&screen) {
+            self.intro_done = true;
+        }
         let slow = self.realism.slow_screens
             && self
                 .app
@@ -1016,8 +1047,11 @@ impl SimDevice {
             return;
         }
         // At the root of the task.
-        let at_home = self.stack.last().map(|f| f.screen) == launch;
-        if self.realism.back_quirks {
+        let root = self.stack.last().map(|f| f.screen);
+        let at_home = root == launch;
+        // BACK in the intro flow leaves the app, as Android's default does.
+        let in_intro = root.is_some_and(|r| self.in_intro(r));
+        if self.realism.back_quirks && !in_intro {
             if !at_home {
                 if let Some(l) = launch {
                     self.stack.clear();
@@ -1275,7 +1309,7 @@ impl OracleDevice for SimDevice {
         (
             self.app.successors(&self.realism),
             self.app.reachable(&self.realism),
-            self.app.launch.clone(),
+            self.start_screen().to_string(),
         )
     }
 }

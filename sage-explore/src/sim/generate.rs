@@ -5,10 +5,11 @@ use std::collections::HashSet;
 use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use super::model::{
-    BackRule, Control, ControlClass, Effect, Field, ItemTemplate, Realism, SIM_FORMAT_VERSION,
-    ScreenKind, ScreenRole, Section, SimApp, SimScreen, TextContent,
+    BackRule, Control, ControlClass, Effect, Field, Intro, ItemTemplate, Realism,
+    SIM_FORMAT_VERSION, ScreenKind, ScreenRole, Section, SimApp, SimScreen, TextContent,
 };
 use super::render::{STORE_PACKAGE, mix};
 use crate::error::{ExploreError, ExploreResult};
@@ -169,6 +170,43 @@ const TOGGLES: &[&str] = &[
     "Sound effects",
     "Haptic feedback",
 ];
+/// The browser an in-app browser's "Open in browser" leaves to.
+const BROWSER_PACKAGE: &str = "com.android.chrome";
+const UTILITY_KINDS: &[(&str, &str, &str)] = &[
+    // (package kind, record noun, record action)
+    ("scanner", "Scan", "Export"),
+    ("notes", "Note", "Edit"),
+    ("vpn", "Connection", "Reconnect"),
+    ("cleaner", "Report", "Clean again"),
+    ("files", "File", "Open"),
+    ("converter", "Conversion", "Copy result"),
+    ("backup", "Backup", "Restore"),
+];
+const TOOLS: &[&str] = &[
+    "Converter",
+    "Scanner",
+    "Calculator",
+    "Timer",
+    "Cleaner",
+    "Compressor",
+    "QR codes",
+    "Password generator",
+    "File manager",
+    "Battery saver",
+    "Speed test",
+    "Translator",
+    "Recorder",
+    "Flashlight",
+    "Stopwatch",
+    "Level",
+];
+const ONBOARDING: &[(&str, &str)] = &[
+    ("Welcome", "Everything you need, in one place."),
+    ("Stay in the loop", "Get updates on what matters to you."),
+    ("Pick your interests", "We will tailor the app to them."),
+    ("Your privacy", "You decide what is shared."),
+    ("You are all set", "Start exploring now."),
+];
 const FIELDS: &[&str] = &[
     "Name",
     "Email",
@@ -179,6 +217,146 @@ const FIELDS: &[&str] = &[
     "Note",
     "Nickname",
 ];
+
+/// The structure of a generated app, as real apps differ (see docs/simulator.md).
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Archetype {
+    /// Bottom navigation (3-4 tabs), a home feed, a drawer, search, a settings tree
+    /// and feature areas (the default).
+    #[default]
+    Tabs,
+    /// No bottom navigation: the drawer is the only way between the top-level screens.
+    Drawer,
+    /// A tabs app whose first start shows 3-5 onboarding pages (skip, next, get
+    /// started) before home; once home was reached, starts open on home.
+    Onboarding,
+    /// Every start opens a welcome screen: sign in, create an account, or continue as
+    /// a guest to a tabs app.
+    LoginFirst,
+    /// A tool app with no feed, tabs or drawer: a home screen of tools, mostly
+    /// settings pages and forms behind them, a history list.
+    Utility,
+    /// A content app whose articles and help pages open in a web view (a `web`
+    /// screen: native toolbar, web content without resource-ids).
+    Webview,
+}
+
+impl Archetype {
+    /// Every archetype, in the order `mixed` cycles through them.
+    pub const ALL: [Archetype; 6] = [
+        Archetype::Tabs,
+        Archetype::Drawer,
+        Archetype::Onboarding,
+        Archetype::LoginFirst,
+        Archetype::Utility,
+        Archetype::Webview,
+    ];
+
+    /// The name used on the command line and in `app.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Archetype::Tabs => "tabs",
+            Archetype::Drawer => "drawer",
+            Archetype::Onboarding => "onboarding",
+            Archetype::LoginFirst => "login-first",
+            Archetype::Utility => "utility",
+            Archetype::Webview => "webview",
+        }
+    }
+
+    /// The archetype named `name` (`login_first` is accepted for `login-first`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        let n = name.trim().replace('_', "-");
+        Self::ALL.into_iter().find(|a| a.name() == n)
+    }
+
+    /// The archetype of app `seed` in a mixed set: seeds 1, 2, 3, ... cycle through
+    /// [`Archetype::ALL`] (seed 1 is `tabs`, seed 7 `tabs` again).
+    pub fn mixed(seed: u64) -> Self {
+        Self::ALL[(seed.wrapping_sub(1) % Self::ALL.len() as u64) as usize]
+    }
+
+    /// Whether this is the default (`tabs`).
+    #[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if takes a reference
+    pub fn is_default(&self) -> bool {
+        *self == Archetype::Tabs
+    }
+}
+
+impl std::fmt::Display for Archetype {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Which archetype each app of a set gets: one for all, or `mixed` (by seed, see
+/// [`Archetype::mixed`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ArchetypeChoice {
+    /// Every app has this archetype.
+    One(Archetype),
+    /// App `seed` has [`Archetype::mixed`]`(seed)`.
+    #[default]
+    Mixed,
+}
+
+impl ArchetypeChoice {
+    /// `mixed` or an archetype name.
+    ///
+    /// # Errors
+    /// [`ExploreError::Parameter`] listing the names when `name` is none of them.
+    pub fn parse(name: &str) -> ExploreResult<Self> {
+        if name.trim() == "mixed" {
+            return Ok(ArchetypeChoice::Mixed);
+        }
+        Archetype::from_name(name)
+            .map(ArchetypeChoice::One)
+            .ok_or_else(|| {
+                ExploreError::Parameter(format!(
+                    "archetype {name:?} is unknown (known: mixed, {})",
+                    Archetype::ALL.map(Archetype::name).join(", ")
+                ))
+            })
+    }
+
+    /// The archetype of app `seed`.
+    pub fn of(self, seed: u64) -> Archetype {
+        match self {
+            ArchetypeChoice::One(a) => a,
+            ArchetypeChoice::Mixed => Archetype::mixed(seed),
+        }
+    }
+
+    /// `mixed` or the archetype's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArchetypeChoice::One(a) => a.name(),
+            ArchetypeChoice::Mixed => "mixed",
+        }
+    }
+}
+
+/// Parses the part of an app spec after `sim:gen:`: `SEED` (a `tabs` app),
+/// `ARCHETYPE:SEED` or `mixed:SEED` (the archetype [`Archetype::mixed`] gives the seed).
+///
+/// # Errors
+/// [`ExploreError::Parameter`] naming the seed that is not a number or the unknown
+/// archetype.
+pub fn parse_gen_spec(spec: &str) -> ExploreResult<(Archetype, u64)> {
+    let (choice, seed) = match spec.rsplit_once(':') {
+        Some((name, seed)) => (ArchetypeChoice::parse(name)?, seed),
+        None => (ArchetypeChoice::One(Archetype::Tabs), spec),
+    };
+    let seed: u64 = seed.trim().parse().map_err(|_| {
+        ExploreError::Parameter(format!(
+            "sim:gen:{spec}: the seed {seed:?} is not a number (expected sim:gen:SEED or sim:gen:ARCHETYPE:SEED)"
+        ))
+    })?;
+    Ok((choice.of(seed), seed))
+}
 
 fn slug(s: &str) -> String {
     let mut out = String::new();
@@ -257,6 +435,8 @@ struct Gen {
     noun: &'static str,
     verb: &'static str,
     share: String,
+    /// Detail and text pages are web pages ([`ScreenKind::Web`]).
+    web: bool,
 }
 
 impl Gen {
@@ -317,13 +497,24 @@ impl Gen {
         let id = self.uid(&format!("{path}.detail"));
         let container = slug(&id);
         let share = self.share.clone();
+        let mut actions = vec![
+            icon("action_share", "Share", open(&share)),
+            icon("action_favorite", "Add to favorites", Effect::Toggle),
+        ];
+        if self.web {
+            // An in-app browser's toolbar: open the page in the browser app.
+            actions.push(icon(
+                "action_open_in_browser",
+                "Open in browser",
+                Effect::Leave {
+                    package: BROWSER_PACKAGE.into(),
+                },
+            ));
+        }
         let sections = vec![
             Section::Toolbar {
                 nav: Some(up()),
-                actions: vec![
-                    icon("action_share", "Share", open(&share)),
-                    icon("action_favorite", "Add to favorites", Effect::Toggle),
-                ],
+                actions,
             },
             Section::Text {
                 id: "detail_title".into(),
@@ -352,7 +543,12 @@ impl Gen {
             },
         ];
         let title = noun.to_string();
-        self.add(id, activity, &title, ScreenKind::Full, &container, sections)
+        let kind = if self.web {
+            ScreenKind::Web
+        } else {
+            ScreenKind::Full
+        };
+        self.add(id, activity, &title, kind, &container, sections)
     }
 
     /// A leaf page: settings toggles, a form, a confirmation or choice dialog, or text.
@@ -474,14 +670,12 @@ impl Gen {
                     content: TextContent::Clock,
                 },
             ];
-            self.add(
-                id,
-                activity,
-                title,
-                ScreenKind::Full,
-                "web_container",
-                sections,
-            )
+            let kind = if self.web {
+                ScreenKind::Web
+            } else {
+                ScreenKind::Full
+            };
+            self.add(id, activity, title, kind, "web_container", sections)
         }
     }
 
@@ -587,6 +781,15 @@ impl Gen {
 /// # Complexity
 /// O(screens).
 pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
+    generate_as(seed, screens, Archetype::Tabs)
+}
+
+/// Generates an app of `archetype` with about `screens` functional screens,
+/// deterministically from `seed` ([`generate`] is `tabs`). See [`Archetype`].
+///
+/// # Complexity
+/// O(screens).
+pub fn generate_as(seed: u64, screens: usize, archetype: Archetype) -> ExploreResult<SimApp> {
     if !(MIN_SCREENS..=MAX_SCREENS).contains(&screens) {
         return Err(ExploreError::Parameter(format!(
             "screens: {screens} is out of range: generate between {MIN_SCREENS} and {MAX_SCREENS} functional screens"
@@ -594,7 +797,12 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
     }
     let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ 0x6E4E_0001));
     let brand = BRANDS.choose(&mut rng).copied().unwrap_or("lumen");
-    let &(kind, noun, verb) = KINDS.choose(&mut rng).unwrap_or(&KINDS[0]);
+    let kinds = if archetype == Archetype::Utility {
+        UTILITY_KINDS
+    } else {
+        KINDS
+    };
+    let &(kind, noun, verb) = kinds.choose(&mut rng).unwrap_or(&kinds[0]);
     let package = format!("com.{brand}.{kind}");
     let label = format!("{} {}", camel(brand), camel(kind));
     let mut g = Gen {
@@ -606,7 +814,26 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
         noun,
         verb,
         share: String::new(),
+        web: archetype == Archetype::Webview,
     };
+    let (main, intro) = if archetype == Archetype::Utility {
+        (utility_app(&mut g, seed, screens, &label), None)
+    } else {
+        tabs_app(&mut g, seed, screens, &label, archetype)
+    };
+    finish(g, seed, package, label, &main, intro, archetype)
+}
+
+/// The screens of the tab-based archetypes (`tabs`, `drawer`, `onboarding`,
+/// `login-first`, `webview`): returns the main activity and the intro flow.
+fn tabs_app(
+    g: &mut Gen,
+    seed: u64,
+    screens: usize,
+    label: &str,
+    archetype: Archetype,
+) -> (String, Option<Intro>) {
+    let noun = g.noun;
     let main = g.activity("MainActivity");
     let detail_act = g.activity("DetailActivity");
     let search_act = g.activity("SearchActivity");
@@ -675,7 +902,7 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
     g.add(
         "home".into(),
         &main,
-        &label,
+        label,
         ScreenKind::Full,
         "fragment_home",
         vec![
@@ -811,9 +1038,17 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
         }],
     );
 
+    // The intro flow's screens (built below, after the sign-in screen).
+    let intro_screens = match archetype {
+        Archetype::Onboarding => g.rng.random_range(3..=5),
+        Archetype::LoginFirst => 2,
+        _ => 0,
+    };
     // Budgets of the big subtrees.
     let core_before_trees = 9 + 3; // the screens above, the tabs and login below
-    let rest = screens.saturating_sub(core_before_trees + 4).max(20);
+    let rest = screens
+        .saturating_sub(core_before_trees + 4 + intro_screens)
+        .max(20);
     let settings_budget = (rest / 4).max(10);
     let gated_budget = (rest / 10).max(4);
     let explore_budget = (rest / 10).max(3);
@@ -870,7 +1105,13 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
                         password: true,
                     },
                 ],
-                submit: button("btn_sign_in", "Sign in", Effect::Login { screen: account }),
+                submit: button(
+                    "btn_sign_in",
+                    "Sign in",
+                    Effect::Login {
+                        screen: account.clone(),
+                    },
+                ),
             },
             Section::Rows {
                 controls: vec![{
@@ -1115,12 +1356,438 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
             controls: drawer_rows,
         }],
     );
+    let intro = intro_flow(g, archetype, intro_screens, &account);
+    if archetype == Archetype::Drawer {
+        // No bottom navigation: the drawer alone leads between the top-level screens.
+        for s in &mut g.screens {
+            s.sections
+                .retain(|x| !matches!(x, Section::Tabs { bottom: true, .. }));
+        }
+    }
+    (main, intro)
+}
 
+/// The intro flow of `archetype` (`intro_screens` screens): onboarding pages, or a
+/// welcome screen with sign-in, sign-up and a guest path. `account` is the screen
+/// behind the sign-in wall.
+fn intro_flow(
+    g: &mut Gen,
+    archetype: Archetype,
+    intro_screens: usize,
+    account: &str,
+) -> Option<Intro> {
+    match archetype {
+        Archetype::Onboarding => {
+            let act = g.activity("onboarding.OnboardingActivity");
+            let n = intro_screens.max(1);
+            let ids: Vec<String> = (1..=n).map(|k| g.uid(&format!("onboarding.{k}"))).collect();
+            // Which page asks for interests (checkboxes), if any.
+            let interests = if n >= 4 { Some(2) } else { None };
+            for (k, id) in ids.iter().enumerate() {
+                let (title, body) = if Some(k) == interests {
+                    ONBOARDING[2]
+                } else if k + 1 == n {
+                    ONBOARDING[4]
+                } else {
+                    ONBOARDING[[0, 1, 3][k.min(2)]]
+                };
+                let mut sections = vec![
+                    Section::Text {
+                        id: "onboarding_title".into(),
+                        text: title.into(),
+                        content: TextContent::Static,
+                    },
+                    Section::Text {
+                        id: "onboarding_body".into(),
+                        text: body.into(),
+                        content: TextContent::Static,
+                    },
+                    Section::Text {
+                        id: "page_indicator".into(),
+                        text: format!("{} of {n}", k + 1),
+                        content: TextContent::Static,
+                    },
+                ];
+                let mut layout = "onboarding_pager";
+                if Some(k) == interests {
+                    layout = "onboarding_interests";
+                    let mut controls = Vec::new();
+                    for (i, t) in ["News", "Sports", "Music", "Food", "Travel"]
+                        .iter()
+                        .enumerate()
+                    {
+                        let mut c = row(t, Effect::Toggle);
+                        c.class = ControlClass::Checkbox;
+                        c.id = format!("interest_{i}");
+                        controls.push(c);
+                    }
+                    sections.push(Section::Rows { controls });
+                }
+                let home = Effect::Switch {
+                    screen: "home".into(),
+                };
+                let mut controls = Vec::new();
+                if k + 1 < n {
+                    let mut skip = row("Skip", home.clone());
+                    skip.class = ControlClass::Link;
+                    skip.id = "btn_skip".into();
+                    controls.push(skip);
+                    controls.push(button(
+                        "btn_next",
+                        "Next",
+                        Effect::Switch {
+                            screen: ids[k + 1].clone(),
+                        },
+                    ));
+                } else {
+                    controls.push(button("btn_get_started", "Get started", home));
+                    let mut c = row("I already have an account", open("login"));
+                    c.class = ControlClass::Link;
+                    c.id = "link_sign_in".into();
+                    controls.push(c);
+                }
+                sections.push(Section::Rows { controls });
+                let title = format!("{title} ({} of {n})", k + 1);
+                g.add(id.clone(), &act, &title, ScreenKind::Full, layout, sections);
+            }
+            Some(Intro {
+                screen: ids[0].clone(),
+                every_start: false,
+            })
+        }
+        Archetype::LoginFirst => {
+            let act = g.activity("auth.WelcomeActivity");
+            let welcome = g.uid("welcome");
+            let signup = g.uid("signup");
+            g.add(
+                signup.clone(),
+                &act,
+                "Create account",
+                ScreenKind::Full,
+                "signup_container",
+                vec![
+                    Section::Toolbar {
+                        nav: Some(up()),
+                        actions: vec![],
+                    },
+                    Section::Form {
+                        fields: vec![
+                            Field {
+                                id: "input_name".into(),
+                                hint: "Name".into(),
+                                password: false,
+                            },
+                            Field {
+                                id: "input_email".into(),
+                                hint: "Email".into(),
+                                password: false,
+                            },
+                            Field {
+                                id: "input_password".into(),
+                                hint: "Password".into(),
+                                password: true,
+                            },
+                        ],
+                        submit: button(
+                            "btn_create_account",
+                            "Create account",
+                            Effect::Login {
+                                screen: account.to_string(),
+                            },
+                        ),
+                    },
+                ],
+            );
+            let label = g
+                .screens
+                .iter()
+                .find(|s| s.id == "home")
+                .map_or_else(String::new, |s| s.title.clone());
+            let mut guest = row("Continue as guest", open("home"));
+            guest.on_tap = Effect::Switch {
+                screen: "home".into(),
+            };
+            guest.class = ControlClass::Link;
+            guest.id = "btn_guest".into();
+            g.add(
+                welcome.clone(),
+                &act,
+                &format!("Welcome to {label}"),
+                ScreenKind::Full,
+                "welcome_container",
+                vec![
+                    Section::Text {
+                        id: "welcome_title".into(),
+                        text: format!("Welcome to {label}"),
+                        content: TextContent::Static,
+                    },
+                    Section::Text {
+                        id: "welcome_body".into(),
+                        text: "Sign in to sync across your devices.".into(),
+                        content: TextContent::Static,
+                    },
+                    Section::Rows {
+                        controls: vec![
+                            button("btn_sign_in", "Sign in", open("login")),
+                            button("btn_create_account", "Create account", open(&signup)),
+                            guest,
+                        ],
+                    },
+                ],
+            );
+            Some(Intro {
+                screen: welcome,
+                every_start: true,
+            })
+        }
+        _ => None,
+    }
+}
+
+/// The screens of a `utility` app: a home screen of tools (each a subtree of settings
+/// pages and forms), a history list, a large settings tree with a sign-in for sync,
+/// about and share. Returns the main activity.
+fn utility_app(g: &mut Gen, seed: u64, screens: usize, label: &str) -> String {
+    let main = g.activity("MainActivity");
+    let history_act = g.activity("history.HistoryActivity");
+    let settings_act = g.activity("settings.SettingsActivity");
+    let login_act = g.activity("auth.LoginActivity");
+    let account_act = g.activity("account.AccountActivity");
+    for id in ["home", "history", "login", "share", "about"] {
+        g.ids.insert(id.into());
+    }
+    g.share = "share".into();
+    let noun = g.noun;
+    let history_detail = g.detail("history", &history_act, noun);
+    let n_history = g.rng.random_range(5..=30);
+    g.add(
+        "history".into(),
+        &history_act,
+        "History",
+        ScreenKind::Full,
+        "history_container",
+        vec![
+            Section::Toolbar {
+                nav: Some(up()),
+                actions: vec![icon("action_clear", "Clear history", Effect::None)],
+            },
+            Section::List {
+                id: "history_list".into(),
+                items: n_history,
+                item: ItemTemplate {
+                    id: "history_item".into(),
+                    title: format!("{noun} record"),
+                    opens: Some(history_detail),
+                    subtitle: true,
+                    image: false,
+                },
+                ads_every: 0,
+                feed: false,
+            },
+        ],
+    );
+    g.add(
+        "share".into(),
+        &history_act,
+        "Share via",
+        ScreenKind::Dialog,
+        "resolver_list",
+        vec![Section::Rows {
+            controls: ["Messages", "Email", "Copy link", "More"]
+                .iter()
+                .map(|t| {
+                    let mut c = button(&format!("share_{}", slug(t)), t, Effect::Back);
+                    c.class = ControlClass::Row;
+                    c
+                })
+                .collect(),
+        }],
+    );
+    // Budgets: settings are the largest part, the tools share the rest.
+    let core = 9; // home, history and its detail, share, about and its two, login, forgot
+    let rest = screens.saturating_sub(core).max(20);
+    let gated_budget = (rest / 12).max(3);
+    let settings_budget = (rest * 9 / 20).max(10);
+    let tools_budget = rest.saturating_sub(settings_budget + gated_budget).max(6);
+    let max_depth = g.rng.random_range(3..=5);
+    let settings = g.tree(
+        "settings",
+        "Settings",
+        &settings_act,
+        "settings_container",
+        settings_budget,
+        1,
+        max_depth,
+        SETTINGS_CATEGORIES,
+    );
+    let account = g.tree(
+        "account",
+        "Sync account",
+        &account_act,
+        "account_container",
+        gated_budget,
+        1,
+        3,
+        PAGES,
+    );
+    let forgot = g.leaf("login", "Forgot password", &login_act, "form_container");
+    g.add(
+        "login".into(),
+        &login_act,
+        "Sign in to sync",
+        ScreenKind::Full,
+        "login_container",
+        vec![
+            Section::Toolbar {
+                nav: Some(up()),
+                actions: vec![],
+            },
+            Section::Form {
+                fields: vec![
+                    Field {
+                        id: "email".into(),
+                        hint: "Email".into(),
+                        password: false,
+                    },
+                    Field {
+                        id: "password".into(),
+                        hint: "Password".into(),
+                        password: true,
+                    },
+                ],
+                submit: button("btn_sign_in", "Sign in", Effect::Login { screen: account }),
+            },
+            Section::Rows {
+                controls: vec![{
+                    let mut c = row("Forgot password?", open(&forgot));
+                    c.class = ControlClass::Link;
+                    c.id = "link_forgot".into();
+                    c
+                }],
+            },
+        ],
+    );
+    // The settings root offers the sign-in for sync.
+    if let Some(s) = g.screens.iter_mut().find(|s| s.id == settings) {
+        if let Some(Section::Rows { controls }) = s
+            .sections
+            .iter_mut()
+            .find(|x| matches!(x, Section::Rows { .. }))
+        {
+            controls.insert(0, row("Sign in to sync", open("login")));
+        }
+    }
+    // Tools, each with its own activity and layout.
+    let n_tools = (tools_budget / 12).clamp(3, 9).min(tools_budget);
+    let mut names: Vec<&str> = TOOLS.to_vec();
+    for i in (1..names.len()).rev() {
+        let j = g.rng.random_range(0..=i);
+        names.swap(i, j);
+    }
+    let mut parts = vec![1usize; n_tools];
+    for _ in 0..tools_budget - n_tools {
+        let i = g.rng.random_range(0..n_tools);
+        parts[i] += 1;
+    }
+    let mut tool_rows = Vec::new();
+    for (i, part) in parts.into_iter().enumerate() {
+        let name = names[i % names.len()];
+        let act = g.activity(&format!("tools.{}Activity", camel(name)));
+        let depth = g.rng.random_range(2..=3);
+        let id = g.tree(
+            "tool",
+            name,
+            &act,
+            &format!("tool_{}", slug(name)),
+            part,
+            1,
+            depth,
+            PAGES,
+        );
+        tool_rows.push(row(name, open(&id)));
+    }
+    // About.
+    let licenses = g.leaf(
+        "about",
+        "Open source licenses",
+        &settings_act,
+        "web_container",
+    );
+    let rate = g.leaf("about", "Rate this app", &main, "");
+    g.add(
+        "about".into(),
+        &settings_act,
+        "About",
+        ScreenKind::Full,
+        "about_container",
+        vec![
+            Section::Toolbar {
+                nav: Some(up()),
+                actions: vec![],
+            },
+            Section::Text {
+                id: "version".into(),
+                text: format!("Version {}.{}", seed % 9 + 1, seed % 17),
+                content: TextContent::Static,
+            },
+            Section::Rows {
+                controls: vec![
+                    row("Open source licenses", open(&licenses)),
+                    row("Rate this app", open(&rate)),
+                ],
+            },
+        ],
+    );
+    tool_rows.push(row("History", open("history")));
+    g.add(
+        "home".into(),
+        &main,
+        label,
+        ScreenKind::Full,
+        "tools_home",
+        vec![
+            Section::Toolbar {
+                nav: None,
+                actions: vec![
+                    icon("action_settings", "Settings", open(&settings)),
+                    icon("action_about", "About", open("about")),
+                ],
+            },
+            Section::Text {
+                id: "storage_summary".into(),
+                text: "Items this month:".into(),
+                content: TextContent::Counter,
+            },
+            Section::Rows {
+                controls: tool_rows,
+            },
+        ],
+    );
+    main
+}
+
+/// Promo overlays, quirks, activities and the app record, shared by every archetype.
+fn finish(
+    mut g: Gen,
+    seed: u64,
+    package: String,
+    label: String,
+    main: &str,
+    intro: Option<Intro>,
+    archetype: Archetype,
+) -> ExploreResult<SimApp> {
+    let main = main.to_string();
+    let intro_activity = intro
+        .as_ref()
+        .and_then(|i| g.screens.iter().find(|s| s.id == i.screen))
+        .map(|s| s.activity.clone());
     // Promo overlays (distraction), shown on the first visit of some screens.
     let n_promos = g.rng.random_range(2..=4);
     let full: Vec<usize> = (0..g.screens.len())
         .filter(|&i| {
-            g.screens[i].kind == ScreenKind::Full && g.screens[i].role == ScreenRole::Functional
+            g.screens[i].kind == ScreenKind::Full
+                && g.screens[i].role == ScreenRole::Functional
+                && intro_activity.as_deref() != Some(g.screens[i].activity.as_str())
         })
         .collect();
     for p in 0..n_promos {
@@ -1175,6 +1842,10 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
     for i in 0..n {
         let s = &mut g.screens[i];
         if s.role != ScreenRole::Functional || s.kind != ScreenKind::Full || s.id == "home" {
+            continue;
+        }
+        // The intro flow keeps Android's plain BACK (it leaves the app).
+        if intro_activity.as_deref() == Some(s.activity.as_str()) {
             continue;
         }
         let r: f64 = g.rng.random();
@@ -1236,6 +1907,8 @@ pub fn generate(seed: u64, screens: usize) -> ExploreResult<SimApp> {
         id_salt: 0,
         seconds_per_action: super::model::DEFAULT_SECONDS_PER_ACTION,
         realism: Realism::all(),
+        intro,
+        archetype,
     };
     app.validate("<generated>")?;
     Ok(app)

@@ -16,10 +16,14 @@ pub use device::{
 };
 pub use drift::{DRIFT_LOG_FORMAT_VERSION, DriftChange, DriftLog, DriftSettings, drift};
 pub use faults::{FaultConfig, FaultCounters, FaultKind};
-pub use generate::{DEFAULT_SCREENS, MAX_SCREENS, MIN_SCREENS, generate};
+pub use generate::{
+    Archetype, ArchetypeChoice, DEFAULT_SCREENS, MAX_SCREENS, MIN_SCREENS, generate, generate_as,
+    parse_gen_spec,
+};
 pub use model::{
-    BackRule, Control, ControlClass, Effect, Field, ItemTemplate, Realism, SIM_FORMAT_VERSION,
-    ScreenKind, ScreenRole, Section, SimApp, SimScreen, TextContent, obfuscated,
+    BackRule, Control, ControlClass, Effect, Field, Intro, ItemTemplate, Realism,
+    SIM_FORMAT_VERSION, ScreenKind, ScreenRole, Section, SimApp, SimScreen, TextContent,
+    obfuscated,
 };
 
 #[cfg(test)]

@@ -52,6 +52,30 @@ pub struct SimApp {
     /// absent; a partial object switches off only the fields it names as `false`).
     #[serde(default, skip_serializing_if = "Realism::is_all")]
     pub realism: Realism,
+    /// A flow a start of the app shows before [`SimApp::launch`] (onboarding pages, a
+    /// welcome screen with sign-in and a guest path); `None`: the app opens on `launch`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intro: Option<Intro>,
+    /// The structure the app was generated with (informational, as `seed` is;
+    /// `tabs` for hand-written apps). See [`super::Archetype`].
+    #[serde(default, skip_serializing_if = "super::Archetype::is_default")]
+    pub archetype: super::Archetype,
+}
+
+/// A flow shown before the launch screen when the app starts (see docs/simulator.md).
+///
+/// Its first screen is the app's launcher activity. A start shows it when the app's
+/// task is created (a cold start, or a start after BACK left the task) and either
+/// `every_start` is set or the user never reached [`SimApp::launch`] on this device
+/// (the app remembers a finished onboarding in its data, which a restart keeps).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Intro {
+    /// The first screen of the flow (a `full` screen).
+    pub screen: String,
+    /// Shown on every start, not only until the launch screen was reached once (a
+    /// login-first app that asks again until the user signs in).
+    #[serde(default)]
+    pub every_start: bool,
 }
 
 /// [`SimApp::seconds_per_action`] when the app does not say.
@@ -121,6 +145,10 @@ pub enum ScreenKind {
     /// A navigation drawer sliding over the screen below; its items show which
     /// screen is below as selected.
     Drawer,
+    /// A full screen whose content (every section after the toolbar) is a web page in
+    /// an `android.webkit.WebView`: its nodes carry no resource-id and the classes a
+    /// WebView's accessibility tree reports (`android.view.View`, `android.widget.Image`).
+    Web,
 }
 
 /// What BACK does on a screen (the back quirks are active only with
@@ -651,6 +679,26 @@ impl SimApp {
             }
             Some(_) => {}
         }
+        if let Some(intro) = &self.intro {
+            match self.screen(&intro.screen) {
+                None => {
+                    return Err(ExploreError::App {
+                        origin: origin.to_string(),
+                        message: format!(
+                            "field `intro.screen`: no screen has id {:?}",
+                            intro.screen
+                        ),
+                    });
+                }
+                Some(s) if s.kind != ScreenKind::Full => {
+                    return Err(bad(
+                        &s.id,
+                        "the intro screen (`intro.screen`) must have kind `full`".into(),
+                    ));
+                }
+                Some(_) => {}
+            }
+        }
         if !(1..=600).contains(&self.seconds_per_action) {
             return Err(ExploreError::App {
                 origin: origin.to_string(),
@@ -721,7 +769,15 @@ impl SimApp {
         Ok(())
     }
 
-    /// The functional screens reachable from launch without credentials under
+    /// The screen a start of the app shows first: the intro's first screen, else
+    /// `launch`.
+    pub fn first_screen(&self) -> &str {
+        self.intro
+            .as_ref()
+            .map_or(self.launch.as_str(), |i| i.screen.as_str())
+    }
+
+    /// The functional screens reachable from launch (and the intro) without credentials under
     /// `realism` (with login walls off, the screens behind them count too).
     ///
     /// # Complexity
@@ -735,9 +791,14 @@ impl SimApp {
             .collect();
         let mut seen = vec![false; self.screens.len()];
         let mut queue = VecDeque::new();
-        if let Some(&l) = index.get(self.launch.as_str()) {
-            seen[l] = true;
-            queue.push_back(l);
+        let starts = self.intro.iter().map(|i| i.screen.as_str());
+        for start in starts.chain([self.launch.as_str()]) {
+            if let Some(&l) = index.get(start) {
+                if !seen[l] {
+                    seen[l] = true;
+                    queue.push_back(l);
+                }
+            }
         }
         while let Some(i) = queue.pop_front() {
             let s = &self.screens[i];

@@ -185,6 +185,21 @@ struct Builder {
     package: String,
     rid_prefix: String,
     salt: u64,
+    /// Nodes pushed now are web content (inside a `WebView`): no resource-id, the
+    /// classes a WebView's accessibility tree reports.
+    web: bool,
+}
+
+/// The class a WebView's accessibility tree reports for web content drawn as `class`.
+fn web_class(class: &str) -> &str {
+    match class {
+        "android.widget.TextView"
+        | "android.widget.Button"
+        | "android.widget.EditText"
+        | "android.widget.CheckBox" => class,
+        "android.widget.ImageView" | "android.widget.ImageButton" => "android.widget.Image",
+        _ => "android.view.View",
+    }
 }
 
 impl Builder {
@@ -196,6 +211,7 @@ impl Builder {
             package: package.to_string(),
             rid_prefix: format!("{rid_package}:id/"),
             salt: 0,
+            web: false,
         }
     }
 
@@ -232,6 +248,11 @@ impl Builder {
                 (pn.window, pn.depth + 1)
             }
             None => (self.roots.len() as u32, 0),
+        };
+        let (class, rid) = if self.web {
+            (web_class(class), String::new())
+        } else {
+            (class, rid)
         };
         self.nodes.push(Node {
             class: class.to_string(),
@@ -494,7 +515,7 @@ impl SimDevice {
         b.salt = self.app.id_salt;
         let accent = (mix(hash_str(&screen.id)) & 0x00FF_FFFF) as u32;
         match screen.kind {
-            ScreenKind::Full => {
+            ScreenKind::Full | ScreenKind::Web => {
                 let root = b.window_root(Bounds::new(0, 0, WIDTH, HEIGHT));
                 // The decor of a real activity window: action_bar_root, content, a
                 // coordinator layout, then the screen's own container.
@@ -683,10 +704,30 @@ impl SimDevice {
                 .sum()
         };
         let mut y = top;
+        let mut parent = parent;
         for (si, sec) in screen.sections.iter().enumerate() {
             let s16 = si as u16;
             if y >= bottom {
                 break;
+            }
+            // A web screen: the sections after the toolbar are a page in a WebView.
+            if screen.kind == ScreenKind::Web && !b.web && !matches!(sec, Section::Toolbar { .. }) {
+                let rid = b.rid("webview");
+                parent = b.push(
+                    Some(parent),
+                    "android.webkit.WebView",
+                    rid,
+                    String::new(),
+                    String::new(),
+                    Bounds::new(left, y, right, bottom),
+                    NodeFlags {
+                        focusable: true,
+                        scrollable: true,
+                        ..flags_plain()
+                    },
+                    Hit::None,
+                );
+                b.web = true;
             }
             match sec {
                 Section::Toolbar { nav, actions } => {

@@ -1165,3 +1165,233 @@ fn fast_xml_writer_matches_sage_graph() {
     let xml = dev.dump_xml();
     assert_eq!(xml, parse(&xml).to_xml());
 }
+
+// ----- archetypes -----
+
+/// A started app past the permission dialog and any promo, showing its first screen.
+fn started_app(app: SimApp) -> SimDevice {
+    let mut dev = SimDevice::new(app, 1).with_realism(Realism {
+        distraction: false,
+        crashes: false,
+        slow_screens: false,
+        ..Realism::all()
+    });
+    dev.restart_app().unwrap();
+    if truth(&dev) == "system:permission" {
+        assert!(tap_label(&mut dev, "Allow"));
+    }
+    dev
+}
+
+fn has_bottom_tabs(app: &SimApp) -> bool {
+    app.screens
+        .iter()
+        .flat_map(|s| &s.sections)
+        .any(|x| matches!(x, Section::Tabs { bottom: true, .. }))
+}
+
+#[test]
+fn every_archetype_generates_a_valid_app_deterministically() {
+    for a in Archetype::ALL {
+        for (seed, n) in [(1, 120), (8, 400)] {
+            let app = generate_as(seed, n, a).unwrap();
+            let again = generate_as(seed, n, a).unwrap();
+            assert_eq!(app.to_json(), again.to_json(), "{a} seed {seed}");
+            let back = SimApp::from_json(&app.to_json(), "<mem>").unwrap();
+            assert_eq!(app, back, "{a} seed {seed}");
+            assert_eq!(app.archetype, a);
+            let f = app.functional_screens();
+            assert!(
+                f * 10 >= n * 8 && f * 10 <= n * 12,
+                "{a} seed {seed}: asked {n}, got {f}"
+            );
+            assert!(
+                (10..=40).contains(&app.activities.len()),
+                "{a} seed {seed}: {} activities",
+                app.activities.len()
+            );
+            let reach = app.reachable(&Realism::all()).len();
+            assert!(
+                reach * 10 >= f * 7 && reach < f,
+                "{a} seed {seed}: {reach} of {f} reachable"
+            );
+        }
+    }
+    // Another archetype is another app.
+    let tabs = generate_as(3, 120, Archetype::Tabs).unwrap().to_json();
+    for a in &Archetype::ALL[1..] {
+        assert_ne!(generate_as(3, 120, *a).unwrap().to_json(), tabs, "{a}");
+    }
+}
+
+#[test]
+fn tabs_is_the_default_generator() {
+    let a = generate(4, 150).unwrap();
+    assert_eq!(a, generate_as(4, 150, Archetype::Tabs).unwrap());
+    assert!(has_bottom_tabs(&a) && a.intro.is_none());
+    // The default archetype leaves app.json as it was (no `archetype`, no `intro`).
+    let json = a.to_json();
+    assert!(!json.contains("\"archetype\"") && !json.contains("\"intro\""));
+}
+
+#[test]
+fn archetype_names_parse_and_mixed_cycles() {
+    for a in Archetype::ALL {
+        assert_eq!(Archetype::from_name(a.name()), Some(a));
+        assert_eq!(ArchetypeChoice::parse(a.name()).unwrap().of(99), a);
+    }
+    assert_eq!(
+        Archetype::from_name("login_first"),
+        Some(Archetype::LoginFirst)
+    );
+    let mixed: Vec<Archetype> = (1..=7).map(Archetype::mixed).collect();
+    assert_eq!(&mixed[..6], &Archetype::ALL);
+    assert_eq!(mixed[6], Archetype::Tabs);
+    assert!(ArchetypeChoice::parse("carousel").is_err());
+    assert_eq!(parse_gen_spec("7").unwrap(), (Archetype::Tabs, 7));
+    assert_eq!(
+        parse_gen_spec("utility:7").unwrap(),
+        (Archetype::Utility, 7)
+    );
+    assert_eq!(
+        parse_gen_spec("mixed:4").unwrap(),
+        (Archetype::LoginFirst, 4)
+    );
+    assert!(parse_gen_spec("utility:x").is_err());
+    assert!(parse_gen_spec("nope:3").is_err());
+}
+
+#[test]
+fn drawer_and_utility_apps_have_no_bottom_navigation() {
+    let d = generate_as(2, 150, Archetype::Drawer).unwrap();
+    assert!(!has_bottom_tabs(&d));
+    assert!(d.screens.iter().any(|s| s.kind == ScreenKind::Drawer));
+    let u = generate_as(2, 150, Archetype::Utility).unwrap();
+    assert!(!has_bottom_tabs(&u));
+    assert!(u.screens.iter().all(|s| s.kind != ScreenKind::Drawer));
+    // No feed in a utility app, and most screens are settings pages, forms or dialogs.
+    assert!(
+        !u.screens
+            .iter()
+            .flat_map(|s| &s.sections)
+            .any(|x| matches!(x, Section::List { feed: true, .. }))
+    );
+    let settings_or_forms = u
+        .screens
+        .iter()
+        .filter(|s| {
+            s.kind == ScreenKind::Dialog
+                || s.sections.iter().any(|x| match x {
+                    Section::Form { .. } => true,
+                    Section::Rows { controls } => controls.iter().any(|c| {
+                        matches!(c.class, ControlClass::Switch | ControlClass::Checkbox)
+                            || matches!(c.on_tap, Effect::Open { .. })
+                    }),
+                    _ => false,
+                })
+        })
+        .count();
+    assert!(
+        settings_or_forms * 10 >= u.screens.len() * 7,
+        "{settings_or_forms} of {}",
+        u.screens.len()
+    );
+    // The drawer app is still explorable from its home screen.
+    let mut dev = started_app(d);
+    assert_eq!(truth(&dev), "home");
+    assert!(tap_label(&mut dev, "Open navigation drawer"));
+    assert_eq!(truth(&dev), "drawer");
+}
+
+#[test]
+fn onboarding_shows_on_the_first_start_until_home_was_reached() {
+    let app = generate_as(5, 120, Archetype::Onboarding).unwrap();
+    let first = app.intro.as_ref().unwrap().screen.clone();
+    assert!(!app.intro.as_ref().unwrap().every_start);
+    let mut dev = started_app(app);
+    assert_eq!(truth(&dev), first);
+    // BACK on the first page leaves the app; the next start shows it again.
+    dev.perform(&Action::Back).unwrap();
+    assert_eq!(truth(&dev), "launcher");
+    dev.restart_app().unwrap();
+    assert_eq!(truth(&dev), first);
+    assert!(tap_label(&mut dev, "Next"));
+    assert_ne!(truth(&dev), first);
+    assert!(truth(&dev).starts_with("onboarding."));
+    assert!(tap_label(&mut dev, "Skip"));
+    assert_eq!(truth(&dev), "home");
+    // Reached once: restarts (which keep the app's data) open on home.
+    dev.restart_app().unwrap();
+    assert_eq!(truth(&dev), "home");
+}
+
+#[test]
+fn login_first_asks_on_every_start_and_lets_guests_in() {
+    let app = generate_as(6, 120, Archetype::LoginFirst).unwrap();
+    assert!(app.intro.as_ref().unwrap().every_start);
+    let mut dev = started_app(app);
+    assert_eq!(truth(&dev), "welcome");
+    assert!(tap_label(&mut dev, "Create account"));
+    assert_eq!(truth(&dev), "signup");
+    dev.perform(&Action::Back).unwrap();
+    assert_eq!(truth(&dev), "welcome");
+    assert!(tap_label(&mut dev, "Continue as guest"));
+    assert_eq!(truth(&dev), "home");
+    dev.restart_app().unwrap();
+    assert_eq!(truth(&dev), "welcome");
+    // The welcome screen is the launcher activity.
+    assert!(dev.current_focus().1.ends_with("WelcomeActivity"));
+}
+
+#[test]
+fn webview_pages_have_web_content_without_resource_ids() {
+    let app = generate_as(7, 120, Archetype::Webview).unwrap();
+    let web = app
+        .screens
+        .iter()
+        .filter(|s| s.kind == ScreenKind::Web)
+        .count();
+    assert!(web >= 3, "{web} web screens");
+    let mut dev = started_app(app);
+    // Open the first feed card (home's feed opens a web detail page).
+    for _ in 0..4 {
+        if truth(&dev) == "home" {
+            break;
+        }
+        dev.perform(&Action::Back).unwrap();
+    }
+    let s = look(&mut dev);
+    let card = s
+        .nodes
+        .iter()
+        .find(|n| n.resource_id.ends_with("/feed_card"))
+        .unwrap();
+    let t = Target::of(&s, card);
+    dev.perform(&Action::Tap { target: t }).unwrap();
+    assert_eq!(truth(&dev), "home.feed.detail");
+    let s = look(&mut dev);
+    let wv = s
+        .nodes
+        .iter()
+        .position(|n| n.class == "android.webkit.WebView")
+        .unwrap();
+    let inside: Vec<_> = s
+        .nodes
+        .iter()
+        .filter(|n| {
+            let mut p = n.parent;
+            while let Some(i) = p {
+                if i as usize == wv {
+                    return true;
+                }
+                p = s.nodes[i as usize].parent;
+            }
+            false
+        })
+        .collect();
+    assert!(!inside.is_empty());
+    assert!(inside.iter().all(|n| n.resource_id.is_empty()));
+    assert!(inside.iter().any(|n| !n.text.is_empty()));
+    // The toolbar is native: it keeps its resource-ids.
+    assert!(s.nodes.iter().any(|n| n.resource_id.ends_with("/toolbar")));
+}
