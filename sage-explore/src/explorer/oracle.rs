@@ -104,9 +104,14 @@ impl OracleExplorer {
         if view.here.functional {
             self.visited.insert(view.here.id.clone());
         }
-        let Some(g) = self.graph.clone() else {
+        let Some(g) = self.graph.as_mut() else {
             return Ok(false);
         };
+        // Where a restart lands changes (an onboarding shown once).
+        if g.launch != view.start {
+            g.launch.clone_from(&view.start);
+        }
+        let g = g.clone();
         if g.reachable.iter().all(|x| self.visited.contains(x)) {
             return Ok(false);
         }

@@ -1220,6 +1220,9 @@ pub struct OracleView {
     pub stack: Vec<String>,
     /// Taps on the current rendering and where each leads.
     pub moves: Vec<(Action, OracleTarget)>,
+    /// The screen a restart opens now (the intro while it is due, else the launch
+    /// screen).
+    pub start: String,
 }
 
 /// A device whose model the `oracle` policy may read (the simulator, and the wrappers
@@ -1302,7 +1305,12 @@ impl OracleDevice for SimDevice {
                 moves.push((action, t));
             }
         }
-        OracleView { here, stack, moves }
+        OracleView {
+            here,
+            stack,
+            moves,
+            start: self.start_screen().to_string(),
+        }
     }
 
     fn oracle_graph(&self) -> (HashMap<String, Vec<String>>, BTreeSet<String>, String) {
