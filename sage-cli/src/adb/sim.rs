@@ -1,7 +1,6 @@
 //! The simulator behind the simulated adbd: [`ShellDevice`] for `SimDevice`.
 
 use sage_explore::{Device, DeviceError, Observation, SimDevice};
-use sage_graph::{Action, Bounds, ControlPathId, Target};
 
 use super::adbd::ShellDevice;
 
@@ -50,20 +49,8 @@ impl ShellDevice for SimDevice {
     }
 
     fn type_at(&mut self, x: i32, y: i32, text: &str) -> Result<(), DeviceError> {
-        // The simulator types at the centre of the target's bounds: a one-pixel box
-        // at (x, y) has its centre there. Path and labels play no part in typing.
-        let target = Target {
-            path: ControlPathId(0),
-            class: String::new(),
-            resource_id: String::new(),
-            text: String::new(),
-            content_desc: String::new(),
-            bounds: Bounds::new(x, y, x + 1, y + 1),
-        };
-        self.perform(&Action::TypeText {
-            target,
-            text: text.to_string(),
-        })
+        // `input text` appends to the field, as on a phone.
+        self.type_at_appending(x, y, text)
     }
 
     fn input_text(&mut self, text: &str) -> Result<(), DeviceError> {

@@ -194,8 +194,11 @@ enum Op<'a> {
     /// A long press: no simulated control is long-clickable, so it changes nothing.
     LongPress,
     Swipe(i32, i32, i32, i32),
-    /// Tap to focus, then type.
+    /// Tap to focus, then type (appending, as `input text` does).
     TypeAt(i32, i32, &'a str),
+    /// Tap to focus, then set the field's text (replacing it, as an IME's set-text
+    /// does: DroidBot's `SetTextEvent`).
+    SetTextAt(i32, i32, &'a str),
     Input(&'a str),
     Key(u32),
     Start(&'a str, Option<&'a str>, bool),
@@ -419,6 +422,12 @@ impl SimDevice {
         self.act(Op::Key(code))
     }
 
+    /// `input tap X Y; input text TEXT` as one action: focuses the field at (x, y)
+    /// and appends `text` to it, as `input text` does on a phone.
+    pub fn type_at_appending(&mut self, x: i32, y: i32, text: &str) -> Result<(), DeviceError> {
+        self.act(Op::TypeAt(x, y, text))
+    }
+
     /// `input text TEXT`: types into the focused field (nothing if none is focused).
     pub fn input_text(&mut self, text: &str) -> Result<(), DeviceError> {
         self.act(Op::Input(text))
@@ -547,6 +556,13 @@ impl SimDevice {
                 if let Hit::Field { .. } = hit {
                     self.on_hit(hit);
                     self.type_text(text);
+                }
+            }
+            Op::SetTextAt(x, y, text) => {
+                let hit = self.current_layout().hit_at(x, y).clone();
+                if let Hit::Field { .. } = hit {
+                    self.on_hit(hit);
+                    self.set_text(text);
                 }
             }
             Op::Input(text) => self.type_text(text),
@@ -993,6 +1009,21 @@ impl SimDevice {
         }
     }
 
+    /// Sets the focused field's text to `text` (at most 256 characters).
+    fn set_text(&mut self, text: &str) {
+        if self.fg != Foreground::App || self.sys.is_some() {
+            return;
+        }
+        if let Some(f) = self.stack.last_mut() {
+            if let Some((s, fi)) = f.focus {
+                let t = f.text_mut(s, fi);
+                t.clear();
+                t.extend(text.chars().take(256));
+                self.touch();
+            }
+        }
+    }
+
     /// BACK. `key`: the system key (faults may apply), not an in-app Back control.
     fn back(&mut self, key: bool) {
         self.touch();
@@ -1173,9 +1204,12 @@ impl Device for SimDevice {
                 self.act(Op::LongPress)
             }
             Action::Swipe { from, to, .. } => self.act(Op::Swipe(from.x, from.y, to.x, to.y)),
+            // A type action sets the field's text, as DroidBot's `SetTextEvent` does
+            // through its IME (docs/explorer.md); `input text` (`input_text`,
+            // `type_at_appending`) appends.
             Action::TypeText { target, text } => {
                 let p = target.bounds.center();
-                self.act(Op::TypeAt(p.x, p.y, text))
+                self.act(Op::SetTextAt(p.x, p.y, text))
             }
             Action::Back => self.act(Op::Key(KEYCODE_BACK)),
             Action::Home => self.act(Op::Key(KEYCODE_HOME)),

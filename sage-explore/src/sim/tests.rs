@@ -671,6 +671,35 @@ fn login_wall_cannot_be_passed_unless_switched_off() {
     }
 }
 
+/// A type action sets the field's text (DroidBot's `SetTextEvent` through its IME);
+/// `input text` appends, as on a phone.
+#[test]
+fn a_type_action_replaces_the_text_and_input_text_appends() {
+    let mut dev = started(Realism::all());
+    assert!(tap_label(&mut dev, "Profile"));
+    assert!(tap_label(&mut dev, "Sign in"));
+    let s = look(&mut dev);
+    let field = s
+        .nodes
+        .iter()
+        .find(|n| n.class.ends_with("EditText"))
+        .unwrap();
+    let target = Target::of(&s, field);
+    for _ in 0..2 {
+        dev.perform(&Action::TypeText {
+            target: target.clone(),
+            text: "Hello World".into(),
+        })
+        .unwrap();
+    }
+    let xml = dev.dump_xml();
+    assert!(xml.contains("\"Hello World\"") && !xml.contains("Hello WorldHello"));
+    let c = target.bounds.center();
+    dev.type_at_appending(c.x, c.y, "!").unwrap();
+    dev.input_text("?").unwrap();
+    assert!(dev.dump_xml().contains("\"Hello World!?\""));
+}
+
 #[test]
 fn crashy_screens_crash_to_the_launcher_and_slow_screens_fail_their_first_dump() {
     let mut dev = started(Realism::all());

@@ -121,6 +121,47 @@ fn same_inputs_same_bytes() {
     }
 }
 
+/// The oracle is deterministic on every archetype: the same app and seed give
+/// byte-identical run files and the same report; and it beats every archetype's
+/// intro flow (onboarding, welcome screen) to reach the home screen.
+#[test]
+fn the_oracle_is_deterministic_on_every_archetype() {
+    for (i, arch) in sage_explore::Archetype::ALL.into_iter().enumerate() {
+        let a = Arc::new(sage_explore::generate_as(i as u64 + 1, 120, arch).unwrap());
+        let d1 = tempfile::tempdir().unwrap();
+        let d2 = tempfile::tempdir().unwrap();
+        let r1 = run(
+            &a,
+            Policy::Oracle,
+            150,
+            FaultConfig::none(),
+            Some(d1.path()),
+        );
+        let r2 = run(
+            &a,
+            Policy::Oracle,
+            150,
+            FaultConfig::none(),
+            Some(d2.path()),
+        );
+        for f in [files::GRAPH, files::CURVE, files::EVENTS] {
+            let x = std::fs::read(d1.path().join(f)).unwrap();
+            let y = std::fs::read(d2.path().join(f)).unwrap();
+            assert!(x == y, "{arch}: {f} differs between identical oracle runs");
+        }
+        assert_eq!(
+            serde_json::to_string(&r1).unwrap(),
+            serde_json::to_string(&r2).unwrap(),
+            "{arch}"
+        );
+        assert!(
+            r1.truth_screens_visited >= 40,
+            "{arch}: the oracle visited {} truth screens in 150 steps",
+            r1.truth_screens_visited
+        );
+    }
+}
+
 #[test]
 fn run_folder_is_complete_and_steps_are_accounted() {
     let a = app(4);
