@@ -245,7 +245,8 @@ impl Summary {
              52aeea4a; docs/explorer.md); the `-random` rows use DroidBot's event shuffle. \
              The simulated feeds change by content epoch (cold start, pull-to-refresh, a \
              re-entry after 5 minutes away), as real apps do (docs/simulator.md). \
-             `sage explore compare` holds every policy against the `oracle` on 400-screen apps."
+             `sage explore compare` holds every policy against the `oracle` on ten \
+             400-screen apps of mixed archetypes (docs/explorer.md, \"The yardstick\")."
         );
         let _ = writeln!(
             s,
