@@ -91,7 +91,8 @@ enum ExploreCommand {
 
 #[derive(Debug, clap::Args)]
 struct RunArgs {
-    /// The app: `sim:gen:SEED` or `sim:PATH` (an app.json); on `--device adb:SERIAL`
+    /// The app: `sim:gen:SEED`, `sim:gen:ARCHETYPE:SEED` (tabs, drawer, onboarding,
+    /// login-first, utility, webview, mixed) or `sim:PATH` (an app.json); on `--device adb:SERIAL`
     /// an installed `PKG[/ACTIVITY]`, repeatable (one per --device, or one for all).
     #[arg(long, value_name = "SPEC", required_unless_present = "resume")]
     app: Vec<String>,
