@@ -147,11 +147,17 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
     bar.finish_and_clear();
     let mut records = Vec::with_capacity(results.len() * if args.all { 6 } else { 1 });
     let mut skipped: BTreeMap<String, usize> = BTreeMap::new();
+    // The first reason per operator, for an operator that applies to no prior at all.
+    let mut reasons: BTreeMap<String, String> = BTreeMap::new();
     for r in results.into_iter().flatten() {
         match r {
             Ok(rec) => records.push(rec),
-            Err(PerturbError::NotApplicable { operator, .. }) => {
-                *skipped.entry(format!("t{}", operator.k())).or_default() += 1;
+            Err(PerturbError::NotApplicable {
+                operator, reason, ..
+            }) => {
+                let key = format!("t{}", operator.k());
+                *skipped.entry(key.clone()).or_default() += 1;
+                reasons.entry(key).or_insert(reason);
             }
             Err(e) => return Err(e.into()),
         }
@@ -173,6 +179,7 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
             "records": records.len(),
             "per_operator": per_op,
             "skipped_not_applicable": skipped,
+            "not_applicable_reasons": reasons,
             "seed": args.seed,
             "weights": weights.as_array(),
             "out": args.out.display().to_string(),
@@ -194,6 +201,15 @@ pub fn run(args: PerturbArgs) -> anyhow::Result<Outcome> {
         if !skipped.is_empty() {
             let s: Vec<String> = skipped.iter().map(|(k, n)| format!("{k}={n}")).collect();
             eprintln!("not applicable (skipped): {}", s.join(" "));
+        }
+        for (k, n) in &skipped {
+            if *n == priors.len() {
+                eprintln!(
+                    "{k} applies to none of the {} priors: {}",
+                    priors.len(),
+                    reasons.get(k).map_or("", String::as_str)
+                );
+            }
         }
         if let Some(m) = &model {
             eprintln!("{}", m.summary_line("rephraser", "the rules"));

@@ -318,6 +318,21 @@ pub fn find_entry(graph: &UiGraph) -> Result<LaunchEntry, NoEntry> {
             overlays: Vec::new(),
         });
     };
+    walk_past(graph, root, root_kind, |id| overlay_kind_in(graph, id))
+        .map(|(screen, overlays)| LaunchEntry { screen, overlays })
+        .map_err(|overlays| NoEntry::OnlyOverlays { overlays })
+}
+
+/// The walk of [`find_entry`] from the overlay `start` (of kind `start_kind`) through
+/// the screens `classify` calls overlays, to the nearest screen of the app that is none
+/// and no crash page: that screen and the overlays dismissed on the way, or every
+/// overlay met when none leads past them.
+fn walk_past(
+    graph: &UiGraph,
+    start: ScreenId,
+    start_kind: OverlayKind,
+    classify: impl Fn(ScreenId) -> Option<OverlayKind>,
+) -> Result<(ScreenId, Vec<LaunchOverlay>), Vec<(ScreenId, OverlayKind)>> {
     let n = graph.screen_count();
     // Transitions by source screen, with their index, in insertion order.
     let mut by_source: Vec<Vec<(u32, ScreenId, &sage_graph::Transition)>> = vec![Vec::new(); n];
@@ -330,10 +345,13 @@ pub fn find_entry(graph: &UiGraph) -> Result<LaunchEntry, NoEntry> {
     let mut prev: Vec<Option<(u32, u32)>> = vec![None; n];
     let mut kind: Vec<Option<OverlayKind>> = vec![None; n];
     let mut seen = vec![false; n];
-    seen[root.0 as usize] = true;
-    kind[root.0 as usize] = Some(root_kind);
-    let mut met = vec![(root, root_kind)];
-    let mut queue = VecDeque::from([root.0]);
+    let Some(slot) = seen.get_mut(start.0 as usize) else {
+        return Err(Vec::new());
+    };
+    *slot = true;
+    kind[start.0 as usize] = Some(start_kind);
+    let mut met = vec![(start, start_kind)];
+    let mut queue = VecDeque::from([start.0]);
     while let Some(v) = queue.pop_front() {
         let mut out: Vec<(u8, u32, u32)> = by_source[v as usize]
             .iter()
@@ -348,23 +366,68 @@ pub fn find_entry(graph: &UiGraph) -> Result<LaunchEntry, NoEntry> {
             seen[wi] = true;
             prev[wi] = Some((v, edge));
             let id = ScreenId(w);
-            match overlay_kind_in(graph, id) {
+            match classify(id) {
                 Some(k) => {
                     kind[wi] = Some(k);
                     met.push((id, k));
                     queue.push_back(w);
                 }
                 None if !is_error_page(graph, id) => {
-                    return Ok(LaunchEntry {
-                        screen: id,
-                        overlays: unwind(&by_source, &prev, &kind, w),
-                    });
+                    return Ok((id, unwind(&by_source, &prev, &kind, w)));
                 }
                 None => {}
             }
         }
     }
-    Err(NoEntry::OnlyOverlays { overlays: met })
+    Err(met)
+}
+
+/// Whether a screen that a forward step lands on *inside* the app is an overlay to pass
+/// through ([`pass_overlays`]), and which kind: a screen of another package (a
+/// [`OverlayKind::Permission`] dialog or another [`OverlayKind::System`] surface) or a
+/// [`OverlayKind::Promo`] ([`is_promo_screen`]). The other launch kinds (splash, what's
+/// new, onboarding) need the launch to tell them: met after a step, a screen with no
+/// control or with only `OK` is as likely the function the step opened (an About page, a
+/// confirmation), so it stays a screen of the path.
+pub fn mid_path_overlay_kind(graph: &UiGraph, id: ScreenId) -> Option<OverlayKind> {
+    let node = graph.screen(id)?;
+    if !graph.app.is_empty() && !node.package.is_empty() && node.package != graph.app {
+        return Some(if is_permission_package(&node.package) {
+            OverlayKind::Permission
+        } else {
+            OverlayKind::System
+        });
+    }
+    is_promo_screen(&node.screen).then_some(OverlayKind::Promo)
+}
+
+/// The overlay rule after a forward step: when a step lands on an overlay instead of a
+/// screen of the task (a promo on a tab's first visit, a permission dialog in front of a
+/// camera), the step *passes through* it. From `overlay` the walk of [`find_entry`] goes
+/// through overlays ([`mid_path_overlay_kind`], and `entry`'s launch overlays, which are
+/// overlays wherever they are met) along their recorded dismissals (touches, then BACK,
+/// then a launch; never HOME or an ad) to the nearest screen of the app that is no overlay
+/// and no crash page. Returns that screen and the overlays dismissed on the way (first
+/// met first), or `None` when `overlay` is no overlay or no recorded dismissal leads past.
+///
+/// A prior's step that passes through overlays goes from its source to the screen behind
+/// them, so a prior is the same whether or not the exploration met the overlay on that
+/// step (`sage_prior` records the passed overlays on the step).
+///
+/// # Complexity
+/// O(V + E) plus one classification per screen visited.
+pub fn pass_overlays(
+    graph: &UiGraph,
+    entry: Option<&LaunchEntry>,
+    overlay: ScreenId,
+) -> Option<(ScreenId, Vec<LaunchOverlay>)> {
+    let classify = |id: ScreenId| {
+        entry
+            .and_then(|e| e.overlays.iter().find(|o| o.screen == id).map(|o| o.kind))
+            .or_else(|| mid_path_overlay_kind(graph, id))
+    };
+    let kind = classify(overlay)?;
+    walk_past(graph, overlay, kind, classify).ok()
 }
 
 fn unwind(

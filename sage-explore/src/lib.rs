@@ -15,7 +15,7 @@ mod sim;
 pub use device::{Device, DeviceError, Observation};
 pub use entry::{
     NoEntry, dismissal_control, dismissal_labels, entry_of, find_entry, is_promo_screen,
-    launch_overlay_kind, mark_entry, overlay_kind_in,
+    launch_overlay_kind, mark_entry, mid_path_overlay_kind, overlay_kind_in, pass_overlays,
 };
 // simulator re-exports (sim/):
 pub use sim::{

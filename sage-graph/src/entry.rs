@@ -57,7 +57,7 @@ impl std::fmt::Display for OverlayKind {
 
 /// One launch overlay on the way from the launch screen to the entry screen, and the
 /// recorded transition that dismissed it.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct LaunchOverlay {
     /// The overlay screen.
     pub screen: ScreenId,

@@ -400,6 +400,7 @@ impl<'a, R: Rephraser> Perturber<'a, R> {
                         pre: self.rephraser.rephrase(&s.pre, &mut rng),
                         act: self.rephraser.rephrase(&s.act, &mut rng),
                         post: self.rephraser.rephrase(&s.post, &mut rng),
+                        overlays: s.overlays.clone(),
                     })
                     .collect();
                 let p = Self::with_steps(prior, goal, steps);

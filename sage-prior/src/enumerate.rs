@@ -4,7 +4,9 @@ use std::collections::{HashMap, VecDeque};
 
 use petgraph::graph::EdgeIndex;
 use petgraph::visit::EdgeRef;
-use sage_graph::{Action, Region, ScreenId, Target, Transition, UiGraph};
+use sage_graph::{
+    Action, LaunchEntry, LaunchOverlay, Region, ScreenId, Target, Transition, UiGraph,
+};
 
 use crate::describe::{Describer, StepText};
 use crate::error::{PriorError, Result};
@@ -56,8 +58,12 @@ impl EnumerateConfig {
 pub struct GraphPath {
     /// Transition indices (positions in [`UiGraph::transitions`]), in order.
     pub edges: Vec<u32>,
-    /// Screens visited: the start, then the target of each edge (`edges.len() + 1` ids).
+    /// Screens visited: the start, then where each step ends (`edges.len() + 1` ids):
+    /// the edge's target, or the screen behind the overlays it passed through.
     pub screens: Vec<ScreenId>,
+    /// Per edge, the overlays the step passed through ([`sage_explore::pass_overlays`]);
+    /// empty for a step that lands where its edge does.
+    pub overlays: Vec<Vec<LaunchOverlay>>,
 }
 
 impl GraphPath {
@@ -201,10 +207,6 @@ pub fn entry_screen(graph: &UiGraph) -> Result<ScreenId> {
 pub fn enumerate_paths(graph: &UiGraph, config: &EnumerateConfig) -> Result<Vec<GraphPath>> {
     config.validate()?;
     let root = entry_screen(graph)?;
-    // The launch overlays in front of the entry are not part of any task either.
-    let overlays: std::collections::HashSet<ScreenId> = sage_explore::entry_of(graph)
-        .map(|e| e.overlays.iter().map(|o| o.screen).collect())
-        .unwrap_or_default();
     let g = graph.petgraph();
     let n = g.node_count();
     if root.0 as usize >= n {
@@ -212,35 +214,7 @@ pub fn enumerate_paths(graph: &UiGraph, config: &EnumerateConfig) -> Result<Vec<
             app: graph.app.clone(),
         });
     }
-    let usable: Vec<bool> = (0..n)
-        .map(|i| {
-            let id = ScreenId(i as u32);
-            !is_dead_end(graph, id)
-                && !is_foreign(graph, id)
-                && !is_distraction_screen(graph, id)
-                && !overlays.contains(&id)
-        })
-        .collect();
-    // Forward out-edges per screen, in edge order, one per target screen.
-    let mut forward: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n];
-    for e in g.edge_references() {
-        let (a, b) = (e.source().index(), e.target().index());
-        if usable[b]
-            && forward_from(
-                Some(root),
-                ScreenId(a as u32),
-                ScreenId(b as u32),
-                e.weight(),
-            )
-        {
-            forward[a].push((e.id().index() as u32, b as u32));
-        }
-    }
-    for list in &mut forward {
-        list.sort_unstable();
-        let mut seen = std::collections::HashSet::new();
-        list.retain(|(_, to)| seen.insert(*to));
-    }
+    let ForwardSteps { forward, through } = forward_steps(graph, root);
     // One-step reachability, for the no-detour rule.
     let direct: std::collections::HashSet<(u32, u32)> = forward
         .iter()
@@ -278,7 +252,13 @@ pub fn enumerate_paths(graph: &UiGraph, config: &EnumerateConfig) -> Result<Vec<
             let t = &g[EdgeIndex::new(edge as usize)];
             let navigation = t.region == Some(Region::Navigation);
             if !navigation || forward[v].is_empty() {
-                out.push(unwind(&entries, x, |e| (e.screen, e.edge, e.parent)));
+                let mut path = unwind(&entries, x, |e| (e.screen, e.edge, e.parent));
+                path.overlays = path
+                    .edges
+                    .iter()
+                    .map(|e| through.get(e).cloned().unwrap_or_default())
+                    .collect();
+                out.push(path);
                 if out.len() >= config.max_paths {
                     break;
                 }
@@ -334,7 +314,91 @@ fn unwind<E>(entries: &[E], mut x: u32, get: impl Fn(&E) -> (u32, u32, u32)) -> 
     }
     edges.reverse();
     screens.reverse();
-    GraphPath { edges, screens }
+    GraphPath {
+        edges,
+        screens,
+        overlays: Vec::new(),
+    }
+}
+
+/// The steps a prior may take, per screen: `(transition, screen the step ends on)`, in
+/// transition order, at most one per target screen; and, for the steps that pass
+/// through overlays, the overlays passed.
+struct ForwardSteps {
+    forward: Vec<Vec<(u32, u32)>>,
+    through: HashMap<u32, Vec<LaunchOverlay>>,
+}
+
+/// The forward steps of `graph` for paths from `root` (see [`enumerate_paths`]).
+///
+/// A forward edge that lands on a screen a path may not visit because it is an overlay
+/// (a promo, another app's screen, one of the launch overlays in front of the entry;
+/// [`sage_explore::pass_overlays`]) is a step to the screen behind the overlay, through
+/// its recorded dismissal, when that screen may be visited and is not the edge's source.
+/// A direct edge to the same screen is preferred to one through an overlay.
+fn forward_steps(graph: &UiGraph, root: ScreenId) -> ForwardSteps {
+    let entry: Option<LaunchEntry> = sage_explore::entry_of(graph).ok();
+    // The launch overlays in front of the entry are not part of any task either.
+    let overlays: std::collections::HashSet<ScreenId> = entry
+        .as_ref()
+        .map(|e| e.overlays.iter().map(|o| o.screen).collect())
+        .unwrap_or_default();
+    let g = graph.petgraph();
+    let n = g.node_count();
+    let usable: Vec<bool> = (0..n)
+        .map(|i| {
+            let id = ScreenId(i as u32);
+            !is_dead_end(graph, id)
+                && !is_foreign(graph, id)
+                && !is_distraction_screen(graph, id)
+                && !overlays.contains(&id)
+        })
+        .collect();
+    let mut passed: HashMap<u32, Option<(ScreenId, Vec<LaunchOverlay>)>> = HashMap::new();
+    let mut through = HashMap::new();
+    // (through an overlay, transition, target) per source screen.
+    let mut forward: Vec<Vec<(bool, u32, u32)>> = vec![Vec::new(); n];
+    for e in g.edge_references() {
+        let (a, b) = (e.source().index(), e.target().index());
+        let eid = e.id().index() as u32;
+        if !forward_from(
+            Some(root),
+            ScreenId(a as u32),
+            ScreenId(b as u32),
+            e.weight(),
+        ) {
+            continue;
+        }
+        if usable[b] {
+            forward[a].push((false, eid, b as u32));
+            continue;
+        }
+        if is_dead_end(graph, ScreenId(b as u32)) {
+            continue;
+        }
+        let pass = passed.entry(b as u32).or_insert_with(|| {
+            sage_explore::pass_overlays(graph, entry.as_ref(), ScreenId(b as u32))
+        });
+        if let Some((behind, list)) = pass {
+            let w = behind.0 as usize;
+            if w != a && usable.get(w).copied().unwrap_or(false) {
+                forward[a].push((true, eid, behind.0));
+                through.insert(eid, list.clone());
+            }
+        }
+    }
+    let forward = forward
+        .into_iter()
+        .map(|mut list| {
+            list.sort_unstable();
+            let mut seen = std::collections::HashSet::new();
+            list.retain(|(_, _, to)| seen.insert(*to));
+            let mut list: Vec<(u32, u32)> = list.into_iter().map(|(_, e, to)| (e, to)).collect();
+            list.sort_unstable();
+            list
+        })
+        .collect();
+    ForwardSteps { forward, through }
 }
 
 /// Settings of [`build_priors`].
@@ -380,6 +444,26 @@ impl<'a, D: Describer + ?Sized> StepCache<'a, D> {
         self.cache.insert(edge, step.clone());
         Some(step)
     }
+
+    /// The described step of transition `edge` that ends on `to` after passing through
+    /// `overlays` (a step of a [`GraphPath`]); `None` when the graph has no such edge.
+    /// Cached by edge: within one set of paths an edge always ends on the same screen.
+    pub fn path_step(
+        &mut self,
+        edge: u32,
+        to: ScreenId,
+        overlays: &[LaunchOverlay],
+    ) -> Option<PriorStep> {
+        if overlays.is_empty() {
+            return self.step(edge);
+        }
+        if let Some(s) = self.cache.get(&edge).filter(|s| s.to == to) {
+            return Some(s.clone());
+        }
+        let step = describe_step_through(self.graph, self.describer, edge, to, overlays)?;
+        self.cache.insert(edge, step.clone());
+        Some(step)
+    }
 }
 
 /// The [`PriorStep`] of transition `edge`, described by `describer`; `None` when the
@@ -403,6 +487,37 @@ pub fn describe_step<D: Describer + ?Sized>(
         pre,
         act,
         post,
+        overlays: Vec::new(),
+    })
+}
+
+/// The [`PriorStep`] of transition `edge` passing through `overlays` to `to` (the
+/// mid-path overlay rule, [`sage_explore::pass_overlays`]): described as the step from
+/// its source to `to`, the overlays recorded on it; `None` when the graph has no such
+/// edge or `to` no such screen.
+pub fn describe_step_through<D: Describer + ?Sized>(
+    graph: &UiGraph,
+    describer: &D,
+    edge: u32,
+    to: ScreenId,
+    overlays: &[LaunchOverlay],
+) -> Option<PriorStep> {
+    let g = graph.petgraph();
+    let idx = EdgeIndex::new(edge as usize);
+    let (a, _) = g.edge_endpoints(idx)?;
+    let t = g.edge_weight(idx)?;
+    graph.screen(to)?;
+    let from = ScreenId(a.index() as u32);
+    let StepText { pre, act, post } = describer.describe_edge(graph, from, to, t);
+    Some(PriorStep {
+        edge,
+        from,
+        to,
+        action: t.action.clone(),
+        pre,
+        act,
+        post,
+        overlays: overlays.to_vec(),
     })
 }
 
@@ -423,7 +538,16 @@ pub fn build_priors<D: Describer + ?Sized>(
     let mut per_endpoint: HashMap<ScreenId, usize> = HashMap::new();
     let mut out = Vec::with_capacity(paths.len());
     for p in paths {
-        let steps: Vec<PriorStep> = p.edges.iter().filter_map(|e| cache.step(*e)).collect();
+        let steps: Vec<PriorStep> = p
+            .edges
+            .iter()
+            .enumerate()
+            .filter_map(|(i, e)| {
+                let to = *p.screens.get(i + 1)?;
+                let through = p.overlays.get(i).map_or(&[][..], Vec::as_slice);
+                cache.path_step(*e, to, through)
+            })
+            .collect();
         let Some(end) = p.endpoint() else { continue };
         let n = per_endpoint.entry(end).or_insert(0);
         let id = format!("{}/{}/{}", graph.app, end, *n);
@@ -458,15 +582,11 @@ pub fn why_no_priors(graph: &UiGraph) -> String {
         );
     }
     let out = graph.outgoing(entry);
-    let forward: Vec<_> = out
-        .iter()
-        .filter(|(to, t)| {
-            forward_from(Some(entry), entry, *to, t)
-                && !is_dead_end(graph, *to)
-                && !is_foreign(graph, *to)
-                && !is_distraction_screen(graph, *to)
-        })
-        .collect();
+    let steps = forward_steps(graph, entry);
+    let forward = steps
+        .forward
+        .get(entry.0 as usize)
+        .map_or(&[][..], Vec::as_slice);
     if forward.is_empty() {
         let mut kinds: Vec<String> = out
             .iter()
@@ -477,9 +597,13 @@ pub fn why_no_priors(graph: &UiGraph) -> String {
                     format!("{} into another app", t.action.kind())
                 } else if t.region == Some(Region::Distraction)
                     || t.action.target().is_some_and(looks_like_ad)
-                    || is_distraction_screen(graph, *to)
                 {
                     format!("{} on an ad or promo", t.action.kind())
+                } else if is_distraction_screen(graph, *to) {
+                    format!(
+                        "{} into a promo overlay with no recorded dismissal past it",
+                        t.action.kind()
+                    )
                 } else if is_dead_end(graph, *to) {
                     format!("{} into a crash or error page", t.action.kind())
                 } else {

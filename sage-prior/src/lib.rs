@@ -49,9 +49,9 @@ pub mod synth;
 pub use colorbench::{ColorBenchStats, import_colorbench, read_colorbench};
 pub use describe::{Describer, StepText, XmlDescriber, humanise_activity};
 pub use enumerate::{
-    BuildConfig, EnumerateConfig, GraphPath, StepCache, build_priors, describe_step, entry_screen,
-    enumerate_paths, is_dead_end, is_distraction_screen, is_foreign, is_forward_edge,
-    looks_like_ad, why_no_priors,
+    BuildConfig, EnumerateConfig, GraphPath, StepCache, build_priors, describe_step,
+    describe_step_through, entry_screen, enumerate_paths, is_dead_end, is_distraction_screen,
+    is_foreign, is_forward_edge, looks_like_ad, why_no_priors,
 };
 pub use error::{PriorError, Result};
 pub use jsonl::{

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use sage_graph::{Action, ScreenId};
+use sage_graph::{Action, LaunchOverlay, ScreenId};
 use serde::{Deserialize, Serialize};
 
 /// Version of the `priors.jsonl` record format.
@@ -25,6 +25,13 @@ pub struct PriorStep {
     pub act: String,
     /// Post-state description, e.g. "the Notifications screen opens".
     pub post: String,
+    /// The overlays the step passed through (the mid-path overlay rule,
+    /// `sage_explore::pass_overlays`): when the exploration met a promo or a system dialog
+    /// after this action, `edge` lands on the first of them, each is dismissed by its
+    /// recorded transition, and the last dismissal lands on `to`. Empty (and left out of
+    /// the file) for a step whose edge lands on `to` itself.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub overlays: Vec<LaunchOverlay>,
 }
 
 /// A (goal, trajectory) prior.
@@ -49,6 +56,12 @@ pub struct Prior {
 }
 
 impl PriorStep {
+    /// The screen the step's recorded edge lands on: the first overlay passed through,
+    /// else `to`.
+    pub fn edge_target(&self) -> ScreenId {
+        self.overlays.first().map_or(self.to, |o| o.screen)
+    }
+
     /// The step as one sentence, numbered from 1: `2. On the Settings screen, tap
     /// "Notifications"; the Notifications screen opens.`
     pub fn sentence(&self, index: usize) -> String {

@@ -686,11 +686,28 @@ fn graph_steps(
                         edges.len()
                     ))
                 })?;
-                if *from != step.from || *to != step.to {
+                if *from != step.from || *to != step.edge_target() {
                     return Err(fail(format!(
                         "step {t}: edge {} goes {from} -> {to} in the graph, the prior says {} -> {}",
-                        step.edge, step.from, step.to
+                        step.edge,
+                        step.from,
+                        step.edge_target()
                     )));
+                }
+                // A step through overlays: each dismissal is a recorded transition from
+                // its overlay to the next one, the last to the step's target.
+                for (k, o) in step.overlays.iter().enumerate() {
+                    let next = step.overlays.get(k + 1).map_or(step.to, |n| n.screen);
+                    let ok = edges
+                        .get(o.transition as usize)
+                        .is_some_and(|(a, b, _)| *a == o.screen && *b == next && o.to == next);
+                    if !ok {
+                        return Err(fail(format!(
+                            "step {t}: overlay {k} ({} {}): transition {} is not a recorded \
+                             dismissal from {} to {next}",
+                            o.kind, o.screen, o.transition, o.screen
+                        )));
+                    }
                 }
                 (StepAction::Act(tr.action.clone()), Some(step.edge))
             }

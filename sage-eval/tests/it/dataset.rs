@@ -151,6 +151,7 @@ fn step(g: &UiGraph, (from, to, edge): (ScreenId, ScreenId, u32), reworded: bool
             format!("tap \"{label}\"")
         },
         post: format!("screen {to} opens"),
+        overlays: Vec::new(),
     }
 }
 

@@ -2,5 +2,6 @@
 //! evaluation (`eval`), and hostile input (`hostile_input`). One test binary for the crate.
 
 mod dataset;
+mod degenerate;
 mod eval;
 mod hostile_input;

@@ -215,3 +215,166 @@ fn graphs_without_priors_say_what_they_lack() {
         "{why}"
     );
 }
+
+/// A screen whose buttons have the given resource ids and labels.
+fn screen_ids(pkg: &str, buttons: &[(&str, &str)]) -> ScreenNode {
+    let mut xml = format!(
+        r#"<hierarchy rotation="0"><node class="android.widget.FrameLayout" package="{pkg}" resource-id="" bounds="[0,0][1080,1920]">"#
+    );
+    for (i, (id, l)) in buttons.iter().enumerate() {
+        let top = 100 + 200 * i;
+        let _ = write!(
+            xml,
+            r#"<node class="android.widget.Button" text="{l}" resource-id="{pkg}:id/{id}" clickable="true" package="{pkg}" bounds="[0,{top}][1080,{}]"/>"#,
+            top + 150
+        );
+    }
+    xml.push_str("</node></hierarchy>");
+    ScreenNode::new(Screen::parse(&xml, "<test>").expect("xml"), None, None)
+}
+
+/// Home, Explore (a tab), an item of Explore, Camera; with `overlays`, the Explore tab
+/// shows a promo on its first visit (dismissed by BACK) and Camera a permission dialog
+/// (answered `Allow`), as the exploration met them.
+fn app_with_mid_path_overlays(overlays: bool) -> UiGraph {
+    let mut g = UiGraph::new("com.example");
+    let home = g.add_screen(screen_ids(
+        "com.example",
+        &[
+            ("tab_explore", "Explore"),
+            ("camera", "Camera"),
+            ("b2", "Help"),
+        ],
+    ));
+    let explore = g.add_screen(screen_ids(
+        "com.example",
+        &[("item", "Trending"), ("b1", "Filters"), ("b2", "Sort")],
+    ));
+    let item = g.add_screen(screen_ids(
+        "com.example",
+        &[("play", "Play"), ("share", "Share"), ("b2", "Save")],
+    ));
+    let camera = g.add_screen(screen_ids(
+        "com.example",
+        &[("shutter", "Shutter"), ("flip", "Flip"), ("b2", "Flash")],
+    ));
+    let to_explore = tap(&g, home, 0);
+    let to_camera = tap(&g, home, 1);
+    if overlays {
+        let promo = g.add_screen(screen_ids(
+            "com.example",
+            &[("promo_cta", "Get offer"), ("promo_dismiss", "No thanks")],
+        ));
+        let perm = g.add_screen(screen(
+            "com.android.permissioncontroller",
+            &["Allow", "Don't allow"],
+        ));
+        g.add_transition(home, promo, edge(to_explore));
+        g.add_transition(promo, explore, edge(Action::Back));
+        g.add_transition(home, perm, edge(to_camera));
+        let allow = tap(&g, perm, 0);
+        g.add_transition(perm, camera, edge(allow));
+    } else {
+        g.add_transition(home, explore, edge(to_explore));
+        g.add_transition(home, camera, edge(to_camera));
+    }
+    let a = tap(&g, explore, 0);
+    g.add_transition(explore, item, edge(a));
+    g
+}
+
+#[test]
+fn overlays_met_after_a_forward_step_are_passed_through() {
+    let plain = build_priors(
+        &app_with_mid_path_overlays(false),
+        &XmlDescriber,
+        &BuildConfig::default(),
+    )
+    .expect("priors");
+    let g = app_with_mid_path_overlays(true);
+    let through = build_priors(&g, &XmlDescriber, &BuildConfig::default()).expect("priors");
+    // The same priors whether or not the exploration met the overlays: goals, texts and
+    // screens; only the edges (and the record of the overlays) differ.
+    let view = |ps: &[sage_prior::Prior]| -> Vec<(String, String, Vec<u32>)> {
+        ps.iter()
+            .map(|p| {
+                (
+                    p.goal.clone(),
+                    p.text.clone(),
+                    p.path.iter().map(|s| s.0).collect(),
+                )
+            })
+            .collect()
+    };
+    assert!(plain.len() >= 3, "{plain:#?}");
+    assert_eq!(view(&through), view(&plain));
+    assert!(
+        plain
+            .iter()
+            .all(|p| p.steps.iter().all(|s| s.overlays.is_empty()))
+    );
+    // The first step of the prior to the item passes the promo, dismissed by BACK; the
+    // camera's passes the permission dialog, answered by its `Allow`.
+    let to_item = through
+        .iter()
+        .find(|p| p.path.len() == 3)
+        .expect("a prior to the item");
+    let first = &to_item.steps[0];
+    assert_eq!(first.overlays.len(), 1, "{first:?}");
+    assert_eq!(first.overlays[0].kind, OverlayKind::Promo);
+    assert_eq!(first.overlays[0].action, Action::Back);
+    assert_eq!(first.overlays[0].to, first.to);
+    assert_eq!(first.edge_target(), first.overlays[0].screen);
+    let camera = through
+        .iter()
+        .find(|p| {
+            p.steps[0]
+                .overlays
+                .iter()
+                .any(|o| o.kind == OverlayKind::Permission)
+        })
+        .expect("a prior through the permission dialog");
+    assert_eq!(camera.path.len(), 2);
+    assert_eq!(
+        camera.steps[0].overlays[0]
+            .action
+            .target()
+            .map(Target::label)
+            .as_deref(),
+        Some("Allow")
+    );
+    // No prior visits an overlay screen.
+    for p in &through {
+        for s in &p.path {
+            assert!(
+                sage_explore::mid_path_overlay_kind(&g, *s).is_none(),
+                "{}",
+                p.id
+            );
+        }
+    }
+}
+
+#[test]
+fn an_overlay_with_no_recorded_dismissal_is_no_way_on() {
+    // The promo's dismissal was never recorded: the step into it leads nowhere, and the
+    // message says so.
+    let mut g = UiGraph::new("com.example");
+    let home = g.add_screen(screen_ids("com.example", &[("tab_explore", "Explore")]));
+    let promo = g.add_screen(screen_ids(
+        "com.example",
+        &[("promo_cta", "Get offer"), ("promo_dismiss", "No thanks")],
+    ));
+    let a = tap(&g, home, 0);
+    g.add_transition(home, promo, edge(a));
+    assert!(
+        build_priors(&g, &XmlDescriber, &BuildConfig::default())
+            .expect("priors")
+            .is_empty()
+    );
+    let why = why_no_priors(&g);
+    assert!(
+        why.contains("promo overlay with no recorded dismissal"),
+        "{why}"
+    );
+}

@@ -16,6 +16,7 @@ fn prior(id: &str, goal: &str) -> Prior {
         pre: "On the Done screen".into(),
         act: "press Back".into(),
         post: "the Main screen opens".into(),
+        overlays: Vec::new(),
     };
     Prior::new(
         id.into(),
