@@ -323,6 +323,9 @@ pub fn find_entry(graph: &UiGraph) -> Result<LaunchEntry, NoEntry> {
         .map_err(|overlays| NoEntry::OnlyOverlays { overlays })
 }
 
+/// A screen past overlays, and the overlays dismissed to reach it.
+type Passed = (ScreenId, Vec<LaunchOverlay>);
+
 /// The walk of [`find_entry`] from the overlay `start` (of kind `start_kind`) through
 /// the screens `classify` calls overlays, to the nearest screen of the app that is none
 /// and no crash page: that screen and the overlays dismissed on the way, or every
@@ -332,7 +335,7 @@ fn walk_past(
     start: ScreenId,
     start_kind: OverlayKind,
     classify: impl Fn(ScreenId) -> Option<OverlayKind>,
-) -> Result<(ScreenId, Vec<LaunchOverlay>), Vec<(ScreenId, OverlayKind)>> {
+) -> Result<Passed, Vec<(ScreenId, OverlayKind)>> {
     let n = graph.screen_count();
     // Transitions by source screen, with their index, in insertion order.
     let mut by_source: Vec<Vec<(u32, ScreenId, &sage_graph::Transition)>> = vec![Vec::new(); n];

@@ -380,8 +380,8 @@ fn forward_steps(graph: &UiGraph, root: ScreenId) -> ForwardSteps {
             sage_explore::pass_overlays(graph, entry.as_ref(), ScreenId(b as u32))
         });
         if let Some((behind, list)) = pass {
-            let w = behind.0 as usize;
-            if w != a && usable.get(w).copied().unwrap_or(false) {
+            let to = behind.0 as usize;
+            if to != a && usable.get(to).copied().unwrap_or(false) {
                 forward[a].push((true, eid, behind.0));
                 through.insert(eid, list.clone());
             }

@@ -378,3 +378,50 @@ fn an_overlay_with_no_recorded_dismissal_is_no_way_on() {
         "{why}"
     );
 }
+
+#[test]
+fn the_promos_on_first_tab_visits_of_sweep_app_14_are_passed_through() {
+    // App 14 of `sage demo sweep --apps 50` (136 screens, 100 SAGE steps, seed 14): both
+    // tabs the home screen leads to show a promo on their first visit, so every recorded
+    // forward step out of the entry screen landed on a promo, dismissed by BACK.
+    let g = explored(14, 136, 100);
+    let entry = entry_screen(&g).expect("entry");
+    let into_promo = g
+        .outgoing(entry)
+        .iter()
+        .filter(|(to, t)| {
+            sage_explore::mid_path_overlay_kind(&g, *to) == Some(OverlayKind::Promo)
+                && !matches!(t.action, Action::Back | Action::Home)
+        })
+        .count();
+    assert!(
+        into_promo >= 1,
+        "the case: a step from the entry into a promo"
+    );
+    let priors = build_priors(&g, &XmlDescriber, &BuildConfig::default()).expect("priors");
+    assert!(
+        priors.len() >= 5,
+        "{} priors: {}",
+        priors.len(),
+        why_no_priors(&g)
+    );
+    let through: Vec<_> = priors
+        .iter()
+        .filter(|p| p.steps.iter().any(|s| !s.overlays.is_empty()))
+        .collect();
+    assert!(!through.is_empty());
+    for p in &priors {
+        assert!(
+            p.path
+                .iter()
+                .all(|s| sage_explore::mid_path_overlay_kind(&g, *s).is_none()),
+            "{} visits an overlay",
+            p.id
+        );
+        for s in &p.steps {
+            if let Some(last) = s.overlays.last() {
+                assert_eq!(last.to, s.to, "{}", p.id);
+            }
+        }
+    }
+}
