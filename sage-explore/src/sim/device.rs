@@ -194,8 +194,11 @@ enum Op<'a> {
     /// A long press: no simulated control is long-clickable, so it changes nothing.
     LongPress,
     Swipe(i32, i32, i32, i32),
-    /// Tap to focus, then type.
+    /// Tap to focus, then type (appending, as `input text` does).
     TypeAt(i32, i32, &'a str),
+    /// Tap to focus, then set the field's text (replacing it, as an IME's set-text
+    /// does: DroidBot's `SetTextEvent`).
+    SetTextAt(i32, i32, &'a str),
     Input(&'a str),
     Key(u32),
     Start(&'a str, Option<&'a str>, bool),
@@ -249,6 +252,9 @@ pub struct SimDevice {
     pub(crate) content_epoch: u32,
     /// Cold starts of the app so far.
     cold_starts: u32,
+    /// The user reached the launch screen once (the app stores it in its data, which
+    /// restarts keep): an intro without `every_start` is not shown again.
+    intro_done: bool,
     disconnected: u32,
     last_dump: Option<(String, TruthScreen)>,
     observed: Option<TruthScreen>,
@@ -299,6 +305,7 @@ impl SimDevice {
             feeds: BTreeMap::new(),
             content_epoch: 0,
             cold_starts: 0,
+            intro_done: false,
             disconnected: 0,
             last_dump: None,
             observed: None,
@@ -413,6 +420,12 @@ impl SimDevice {
     /// (submits a focused search box), [`KEYCODE_DEL`]; other codes do nothing.
     pub fn key_event(&mut self, code: u32) -> Result<(), DeviceError> {
         self.act(Op::Key(code))
+    }
+
+    /// `input tap X Y; input text TEXT` as one action: focuses the field at (x, y)
+    /// and appends `text` to it, as `input text` does on a phone.
+    pub fn type_at_appending(&mut self, x: i32, y: i32, text: &str) -> Result<(), DeviceError> {
+        self.act(Op::TypeAt(x, y, text))
     }
 
     /// `input text TEXT`: types into the focused field (nothing if none is focused).
@@ -545,6 +558,13 @@ impl SimDevice {
                     self.type_text(text);
                 }
             }
+            Op::SetTextAt(x, y, text) => {
+                let hit = self.current_layout().hit_at(x, y).clone();
+                if let Hit::Field { .. } = hit {
+                    self.on_hit(hit);
+                    self.set_text(text);
+                }
+            }
             Op::Input(text) => self.type_text(text),
             Op::Key(KEYCODE_BACK) => self.back(true),
             Op::Key(KEYCODE_HOME) => {
@@ -608,8 +628,32 @@ impl SimDevice {
 
     fn launcher_activity(&self) -> String {
         self.app
-            .screen(&self.app.launch)
+            .screen(self.app.first_screen())
             .map_or_else(String::new, |s| s.activity.clone())
+    }
+
+    /// The screen a new task of the app opens on: the intro while it is due, else the
+    /// launch screen.
+    pub(crate) fn start_screen(&self) -> &str {
+        match &self.app.intro {
+            Some(i) if i.every_start || !self.intro_done => &i.screen,
+            _ => &self.app.launch,
+        }
+    }
+
+    /// Whether screen `screen` belongs to the intro flow (it shares the intro's
+    /// activity, which is not the launch screen's).
+    fn in_intro(&self, screen: u32) -> bool {
+        let Some(intro) = &self.app.intro else {
+            return false;
+        };
+        let act = |id: &str| self.app.screen(id).map(|s| s.activity.as_str());
+        let this = self
+            .app
+            .screens
+            .get(screen as usize)
+            .map(|s| s.activity.as_str());
+        this.is_some() && this == act(&intro.screen) && this != act(&self.app.launch)
     }
 
     fn kill(&mut self) {
@@ -640,7 +684,7 @@ impl SimDevice {
         }
         self.alive = true;
         self.stack.clear();
-        if let Some(&l) = self.index.get(self.app.launch.as_str()) {
+        if let Some(&l) = self.index.get(self.start_screen()) {
             self.enter(l, 0);
         }
         if self.realism.permission_dialog && !self.permission_answered {
@@ -649,6 +693,9 @@ impl SimDevice {
     }
 
     fn enter(&mut self, screen: u32, arg: u32) {
+        if !self.intro_done && self.index.get(self.app.launch.as_str()) == Some(&screen) {
+            self.intro_done = true;
+        }
         let slow = self.realism.slow_screens
             && self
                 .app
@@ -962,6 +1009,21 @@ impl SimDevice {
         }
     }
 
+    /// Sets the focused field's text to `text` (at most 256 characters).
+    fn set_text(&mut self, text: &str) {
+        if self.fg != Foreground::App || self.sys.is_some() {
+            return;
+        }
+        if let Some(f) = self.stack.last_mut() {
+            if let Some((s, fi)) = f.focus {
+                let t = f.text_mut(s, fi);
+                t.clear();
+                t.extend(text.chars().take(256));
+                self.touch();
+            }
+        }
+    }
+
     /// BACK. `key`: the system key (faults may apply), not an in-app Back control.
     fn back(&mut self, key: bool) {
         self.touch();
@@ -1016,8 +1078,11 @@ impl SimDevice {
             return;
         }
         // At the root of the task.
-        let at_home = self.stack.last().map(|f| f.screen) == launch;
-        if self.realism.back_quirks {
+        let root = self.stack.last().map(|f| f.screen);
+        let at_home = root == launch;
+        // BACK in the intro flow leaves the app, as Android's default does.
+        let in_intro = root.is_some_and(|r| self.in_intro(r));
+        if self.realism.back_quirks && !in_intro {
             if !at_home {
                 if let Some(l) = launch {
                     self.stack.clear();
@@ -1139,9 +1204,12 @@ impl Device for SimDevice {
                 self.act(Op::LongPress)
             }
             Action::Swipe { from, to, .. } => self.act(Op::Swipe(from.x, from.y, to.x, to.y)),
+            // A type action sets the field's text, as DroidBot's `SetTextEvent` does
+            // through its IME (docs/explorer.md); `input text` (`input_text`,
+            // `type_at_appending`) appends.
             Action::TypeText { target, text } => {
                 let p = target.bounds.center();
-                self.act(Op::TypeAt(p.x, p.y, text))
+                self.act(Op::SetTextAt(p.x, p.y, text))
             }
             Action::Back => self.act(Op::Key(KEYCODE_BACK)),
             Action::Home => self.act(Op::Key(KEYCODE_HOME)),
@@ -1186,6 +1254,9 @@ pub struct OracleView {
     pub stack: Vec<String>,
     /// Taps on the current rendering and where each leads.
     pub moves: Vec<(Action, OracleTarget)>,
+    /// The screen a restart opens now (the intro while it is due, else the launch
+    /// screen).
+    pub start: String,
 }
 
 /// A device whose model the `oracle` policy may read (the simulator, and the wrappers
@@ -1268,14 +1339,19 @@ impl OracleDevice for SimDevice {
                 moves.push((action, t));
             }
         }
-        OracleView { here, stack, moves }
+        OracleView {
+            here,
+            stack,
+            moves,
+            start: self.start_screen().to_string(),
+        }
     }
 
     fn oracle_graph(&self) -> (HashMap<String, Vec<String>>, BTreeSet<String>, String) {
         (
             self.app.successors(&self.realism),
             self.app.reachable(&self.realism),
-            self.app.launch.clone(),
+            self.start_screen().to_string(),
         )
     }
 }
