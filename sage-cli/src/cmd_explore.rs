@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use rayon::prelude::*;
 use sage_explore::{
     Budgets, Device, FaultConfig, FaultKind, Policy, SimApp, SimRunReport, SimRunSettings,
-    explore_sim, generate, load_run, recorded_settings,
+    StepPurpose, StepsByPurpose, explore_sim, generate, load_run, recorded_settings,
 };
 use serde_json::json;
 
@@ -174,6 +174,10 @@ struct CompareArgs {
     /// Print the table as JSON.
     #[arg(long)]
     json: bool,
+    /// Also write the curves (mean truth screens at 50, 100, 200, 300 and the last
+    /// step, per policy) as an SVG plot to FILE.
+    #[arg(long, value_name = "FILE")]
+    svg: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -439,6 +443,7 @@ fn summary_json(r: &SimRunReport, seconds: f64) -> serde_json::Value {
         "seconds": (seconds * 1000.0).round() / 1000.0,
         "faults_injected": r.faults_injected,
         "faults_recovered": r.faults_recovered,
+        "steps_by_purpose": r.steps_by_purpose,
     })
 }
 
@@ -627,11 +632,50 @@ fn mark(r: &SimRunReport, step: u64) -> (u64, u64) {
         })
 }
 
+/// The steps at which `sage explore compare` and the demo sample the truth-screen
+/// curves (the last step of the run is added when it is not one of them).
+pub const CURVE_MARKS: [u64; 5] = [50, 100, 200, 300, 600];
+
+/// Mean truth screens of `rs` at each of `marks`.
+fn mean_curve(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
+    marks
+        .iter()
+        .map(|m| {
+            let sum: u64 = rs.iter().map(|r| mark(r, *m).0).sum();
+            (*m, sum as f64 / rs.len().max(1) as f64)
+        })
+        .collect()
+}
+
+/// Mean steps per purpose of `rs`, in [`StepPurpose::ALL`] order.
+fn mean_purposes(rs: &[&SimRunReport]) -> Vec<(StepPurpose, f64)> {
+    let mut total = StepsByPurpose::default();
+    for r in rs {
+        total.merge(&r.steps_by_purpose);
+    }
+    StepPurpose::ALL
+        .iter()
+        .map(|p| (*p, total.get(*p) as f64 / rs.len().max(1) as f64))
+        .collect()
+}
+
+/// The curves of `policies` (name, mean truth screens per mark) as an SVG line plot.
+pub fn curves_svg(title: &str, policies: &[(String, Vec<(u64, f64)>)]) -> String {
+    let series: Vec<sage_eval::Series> = policies
+        .iter()
+        .map(|(name, pts)| sage_eval::Series {
+            name: name.clone(),
+            points: pts.iter().map(|(x, y)| (*x as f64, *y)).collect(),
+        })
+        .collect();
+    sage_eval::line_chart(title, "steps", "truth screens visited (mean)", &series)
+}
+
 fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
     if c.apps == 0 || c.steps == 0 {
         bail!("--apps and --steps must be at least 1");
     }
-    let mut marks: Vec<u64> = [100, 300, 600]
+    let mut marks: Vec<u64> = CURVE_MARKS
         .into_iter()
         .filter(|m| *m <= c.steps)
         .chain([c.steps])
@@ -712,9 +756,25 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                 "mean_dedup_recall": mean(&rs, &|r| r.dedup.recall),
                 "churn": churn,
                 "spontaneous_churn": churn.churn(),
+                "curve": mean_curve(&rs, &marks).iter().map(|(m, t)| json!({"step": m, "mean_truth_screens_visited": t})).collect::<Vec<_>>(),
+                "steps_by_purpose": mean_purposes(&rs).iter().map(|(p, n)| (p.name().to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
             })
         })
         .collect();
+    if let Some(path) = &c.svg {
+        let curves: Vec<(String, Vec<(u64, f64)>)> = variants
+            .iter()
+            .map(|v| (v.name(), mean_curve(&of(*v), &marks)))
+            .collect();
+        let svg = curves_svg(
+            &format!(
+                "Truth screens over steps ({} apps of {} screens, seed {})",
+                c.apps, c.screens, c.seed
+            ),
+            &curves,
+        );
+        std::fs::write(path, svg).with_context(|| format!("--svg {}", path.display()))?;
+    }
     if c.json {
         let rows: Vec<_> = cells
             .iter()
@@ -734,6 +794,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                     "unexpected_backs": r.unexpected_backs,
                     "all_edges_executed": r.all_edges_executed,
                     "churn": r.churn,
+                    "steps_by_purpose": r.steps_by_purpose,
                     "seconds": cell.seconds,
                 })
             })
@@ -802,6 +863,36 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
             ch["spontaneous"],
             ch["same_screen"],
         );
+    }
+    println!();
+    println!("Truth screens visited (mean over apps) at each step:");
+    println!();
+    let mhead: Vec<String> = marks.iter().map(|m| format!("@{m}")).collect();
+    println!("| policy | {} |", mhead.join(" | "));
+    println!("|---|{}", "---|".repeat(marks.len()));
+    for v in &variants {
+        let pts: Vec<String> = mean_curve(&of(*v), &marks)
+            .iter()
+            .map(|(_, t)| format!("{t:.1}"))
+            .collect();
+        println!("| {} | {} |", v.name(), pts.join(" | "));
+    }
+    println!();
+    println!("Where the steps went (mean steps per run, by purpose):");
+    println!();
+    let phead: Vec<&str> = StepPurpose::ALL.iter().map(|p| p.name()).collect();
+    println!("| policy | {} |", phead.join(" | "));
+    println!("|---|{}", "---|".repeat(phead.len()));
+    for v in &variants {
+        let cells: Vec<String> = mean_purposes(&of(*v))
+            .iter()
+            .map(|(_, n)| format!("{n:.1}"))
+            .collect();
+        println!("| {} | {} |", v.name(), cells.join(" | "));
+    }
+    if let Some(path) = &c.svg {
+        println!();
+        println!("curves plotted to {}", path.display());
     }
     println!();
     println!(

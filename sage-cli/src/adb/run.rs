@@ -28,6 +28,8 @@ pub struct DeviceRun {
     pub transitions: u64,
     /// Restarts of the app.
     pub restarts: u64,
+    /// Every step by what it was for and what it gave.
+    pub steps_by_purpose: sage_explore::StepsByPurpose,
     /// Wall time.
     pub seconds: f64,
     /// Device notes (dump retries, restarts that only brought the old task forward).
@@ -45,6 +47,7 @@ impl DeviceRun {
             "unique_screens": self.unique_screens,
             "transitions": self.transitions,
             "restarts": self.restarts,
+            "steps_by_purpose": self.steps_by_purpose,
             "seconds": (self.seconds * 1000.0).round() / 1000.0,
             "device_notes": self.notes.len(),
         })
@@ -182,6 +185,7 @@ pub fn explore_one(
         unique_screens: s.graph.screen_count() as u64,
         transitions: s.graph.transition_count() as u64,
         restarts: s.state.stats.restarts,
+        steps_by_purpose: s.state.stats.steps_by_purpose,
         seconds: started.elapsed().as_secs_f64(),
         notes,
     })

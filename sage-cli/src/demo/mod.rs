@@ -81,6 +81,19 @@ pub struct ExploreRow {
     pub seconds: f64,
 }
 
+impl ExploreRow {
+    /// Truth screens visited at each of [`crate::cmd_explore::CURVE_MARKS`] within the
+    /// demo's budget (the curve of the demo report).
+    pub fn truth_curve(&self) -> Vec<(u64, f64)> {
+        self.report
+            .marks
+            .iter()
+            .filter(|x| crate::cmd_explore::CURVE_MARKS.contains(&x.step))
+            .map(|x| (x.step, x.truth_visited as f64))
+            .collect()
+    }
+}
+
 /// Marks of the exploration table.
 pub const MARKS: [u64; 3] = [100, 300, 600];
 
@@ -135,8 +148,9 @@ pub fn run_demo_tracked(
     let apps: [(&str, Arc<SimApp>); 2] = [("v1", Arc::new(v1)), ("v2", Arc::new(v2))];
     let mut jobs: Vec<ExploreJob> = Vec::new();
     for (name, app) in &apps {
-        // The oracle is measured by `sage explore compare`, not in the demo's table.
-        for policy in Policy::ALL.into_iter().filter(|p| *p != Policy::Oracle) {
+        // The oracle (it reads the simulator's truth; measurement only) is the limit the
+        // curves are held against; it feeds no prior or dataset.
+        for policy in Policy::ALL {
             jobs.push(ExploreJob {
                 app_name: (*name).to_string(),
                 app: Arc::clone(app),
@@ -442,7 +456,18 @@ fn explore_one(
     bar: &indicatif::ProgressBar,
 ) -> anyhow::Result<ExploreRow> {
     let mut settings = SimRunSettings::new(job.policy, cfg.seed, cfg.steps);
-    settings.marks = MARKS.to_vec();
+    let mut marks: Vec<u64> = MARKS
+        .iter()
+        .copied()
+        .chain(
+            crate::cmd_explore::CURVE_MARKS
+                .into_iter()
+                .filter(|m| *m <= cfg.steps),
+        )
+        .collect();
+    marks.sort_unstable();
+    marks.dedup();
+    settings.marks = marks;
     settings.screenshots = job.screenshots;
     settings.droidbot_random = job.droidbot_random;
     let rt = Instant::now();
@@ -527,6 +552,17 @@ fn write_plots(out: &Path, s: &Summary) -> anyhow::Result<()> {
             &series,
         );
         std::fs::write(dir.join(format!("exploration_{app}.svg")), svg)?;
+        let curves: Vec<(String, Vec<(u64, f64)>)> = s
+            .explore
+            .iter()
+            .filter(|r| r.app == app)
+            .map(|r| (r.name.clone(), r.truth_curve()))
+            .collect();
+        let svg = crate::cmd_explore::curves_svg(
+            &format!("Truth screens over steps, {} ({app})", s.app),
+            &curves,
+        );
+        std::fs::write(dir.join(format!("truth_curve_{app}.svg")), svg)?;
     }
     let groups: Vec<String> = COLUMN_TITLES.iter().map(|c| (*c).to_string()).collect();
     let series: Vec<BarSeries> = s

@@ -126,6 +126,34 @@ impl Summary {
         s
     }
 
+    /// Truth screens visited at each curve step, per app and policy, in Markdown.
+    pub fn curve_table(&self) -> String {
+        let marks = crate::cmd_explore::CURVE_MARKS;
+        let mut s = String::from("| app | policy |");
+        for m in marks {
+            let _ = write!(s, " @{m} |");
+        }
+        s.push_str("\n|---|---|");
+        for _ in marks {
+            s.push_str("---:|");
+        }
+        s.push('\n');
+        for r in &self.explore {
+            let _ = write!(s, "| {} | {} |", r.app, r.name);
+            let curve = r.truth_curve();
+            for m in marks {
+                match curve.iter().find(|(x, _)| *x == m) {
+                    Some((_, t)) => {
+                        let _ = write!(s, " {t:.0} |");
+                    }
+                    None => s.push_str(" - |"),
+                }
+            }
+            s.push('\n');
+        }
+        s
+    }
+
     /// The dataset statistics table in Markdown (the paper's dataset-statistics table).
     pub fn dataset_table(&self) -> String {
         let Some(st) = &self.dataset_stats else {
@@ -225,7 +253,7 @@ impl Summary {
             let ratios: Vec<String> = self
                 .explore
                 .iter()
-                .filter(|r| r.app == app && r.policy != Policy::Sage)
+                .filter(|r| r.app == app && !matches!(r.policy, Policy::Sage | Policy::Oracle))
                 .filter_map(|r| {
                     self.sage_over(app, &r.name)
                         .map(|x| format!("{x:.2}x those of {}", r.name))
@@ -238,7 +266,22 @@ impl Summary {
                     ratios.join(", ")
                 );
             }
+            if let Some(x) = self.sage_over(app, Policy::Oracle.name()) {
+                let _ = writeln!(
+                    s,
+                    "On {app}, SAGE visits {:.1}% of the truth screens the oracle visits in the same budget.",
+                    x * 100.0
+                );
+            }
         }
+        let _ = writeln!(
+            s,
+            "\nTruth screens visited at {} steps (the curves; `oracle` reads the simulator's truth and is the limit):\n",
+            crate::cmd_explore::CURVE_MARKS
+                .map(|m| m.to_string())
+                .join(", ")
+        );
+        s.push_str(&self.curve_table());
         let _ = writeln!(
             s,
             "\nThe greedy rows follow DroidBot's UtgGreedySearchPolicy (honeynet/droidbot \
@@ -250,6 +293,10 @@ impl Summary {
         let _ = writeln!(
             s,
             "\n![exploration v1](plots/exploration_v1.svg)\n![exploration v2](plots/exploration_v2.svg)\n"
+        );
+        let _ = writeln!(
+            s,
+            "![truth screens v1](plots/truth_curve_v1.svg)\n![truth screens v2](plots/truth_curve_v2.svg)\n"
         );
         let _ = writeln!(s, "## Priors and dataset\n");
         let _ = writeln!(

@@ -39,7 +39,8 @@ pub use region::{HeuristicAnnotator, RegionAnnotator, RegionMap};
 pub use sage::{Budgets, Frontier, SageExplorer, SageState};
 pub use session::{
     CurvePoint, EVENTS_FORMAT_VERSION, Event, EventRecord, Here, Landing, MAX_FAILURES_IN_ROW,
-    OFFLINE_WAITS, RecoveryMoves, RunConfig, RunStats, Session, SessionState,
+    OFFLINE_WAITS, RecoveryMoves, RunConfig, RunStats, Session, SessionState, StepPurpose,
+    StepsByPurpose,
 };
 pub use simrun::{
     FALSE_MERGES_KEPT, Mark, RunParts, SimRunReport, SimRunSettings, explore_sim, explore_sim_with,

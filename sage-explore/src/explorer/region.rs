@@ -416,6 +416,19 @@ fn clickable_descendants(screen: &Screen, root: u32) -> usize {
     count
 }
 
+/// The region [`HeuristicAnnotator`] gives the node `target` points at on `screen`
+/// (`None` when no node matches): how the step accounting tells a tap on an ad from
+/// policies that name no region.
+pub fn target_region(
+    screen: &Screen,
+    target: &sage_graph::Target,
+    screen_size: (u32, u32),
+) -> Option<Region> {
+    let node = super::candidate::resolve(screen, target)?;
+    let i = screen.nodes.iter().position(|n| std::ptr::eq(n, node))?;
+    Some(HeuristicAnnotator.annotate(screen, screen_size).region(i))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

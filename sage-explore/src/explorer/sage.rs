@@ -122,12 +122,19 @@ impl Frontier {
         used < budgets.of(c.region) + extra
     }
 
-    /// Index of the next candidate to try, if any is left within budget.
-    fn next(&self, budgets: &Budgets, nav_tried: &BTreeSet<String>) -> Option<usize> {
+    /// Index of the next candidate to try, if any is left within budget, among those
+    /// `keep` accepts.
+    fn next(
+        &self,
+        budgets: &Budgets,
+        nav_tried: &BTreeSet<String>,
+        keep: impl Fn(&Frontier, &Candidate) -> bool,
+    ) -> Option<usize> {
         self.candidates.iter().position(|c| {
             !c.tried
                 && self.allowed(c, budgets)
                 && !(c.region == Region::Navigation && nav_tried.contains(&c.key))
+                && keep(self, c)
         })
     }
 }
@@ -162,6 +169,49 @@ pub struct SageState {
     pub reopened: bool,
     /// Whether nothing is left to explore.
     pub exhausted: bool,
+    /// What each control (by candidate key) did where it was tried, across screens:
+    /// the evidence that orders the candidates of a screen by their likelihood of a
+    /// new screen ([`Yield`]).
+    #[serde(default)]
+    pub control_outcomes: BTreeMap<String, ControlOutcome>,
+    /// Whether no reachable screen had likely work when last planned: unlikely
+    /// candidates are tried then, until a new screen is found.
+    #[serde(default)]
+    pub unlikely_phase: bool,
+}
+
+/// What one control (a candidate key: kind, place and semantic signature) did on the
+/// screens it was tried on.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ControlOutcome {
+    /// Tries whose landing was the screen it was tried on (a toggle, a button with no
+    /// visible effect), the screen below it (an up arrow, a dialog's Cancel), or outside
+    /// the app (an ad, a share sheet of another app).
+    #[serde(default)]
+    pub dead: u32,
+    /// The known screen it opened, while it opened the same one every time.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opens: Option<ScreenId>,
+    /// Tries that opened [`ControlOutcome::opens`] (0 once it opened different screens).
+    #[serde(default)]
+    pub same_opens: u32,
+    /// Whether it opened different screens (then it is never deferred).
+    #[serde(default)]
+    pub varies: bool,
+}
+
+/// How likely a candidate is to open a screen new to the graph: the order of SAGE's
+/// work across the whole frontier. Every screen's likely candidates are tried before any
+/// screen's unlikely ones; the region budgets still decide how many of each region
+/// are tried at all.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Yield {
+    /// Plain taps never seen to do nothing, first items of lists.
+    Likely,
+    /// Toggles, text entry, long presses, scrolls; further items of a list whose items
+    /// open one template; controls that did nothing, went back or left the app on
+    /// another screen, or opened the same known screen from two screens.
+    Unlikely,
 }
 
 /// The SAGE explorer (see the crate docs and docs/explorer.md).
@@ -230,13 +280,75 @@ impl SageExplorer {
         self.state.frontiers.entry(id.0).or_default().merge(fresh);
     }
 
-    fn has_work(&self, id: ScreenId, root: Option<ScreenId>) -> bool {
+    fn has_work(&self, id: ScreenId, root: Option<ScreenId>, most: Yield) -> bool {
         match self.state.frontiers.get(&id.0) {
             // Seen in passing but never refreshed: worth a visit.
             None => true,
-            Some(f) => f
-                .next(&self.state.budgets, self.nav_tried_for(id, root))
-                .is_some(),
+            Some(_) => self.next_candidate(id, root, most).is_some(),
+        }
+    }
+
+    /// Whether any visited screen has likely work left.
+    fn likely_work_anywhere(&self, root: Option<ScreenId>) -> bool {
+        self.state.frontiers.keys().any(|k| {
+            self.next_candidate(ScreenId(*k), root, Yield::Likely)
+                .is_some()
+        })
+    }
+
+    /// The next candidate of `id` whose yield is at most `most`.
+    fn next_candidate(&self, id: ScreenId, root: Option<ScreenId>, most: Yield) -> Option<usize> {
+        let f = self.state.frontiers.get(&id.0)?;
+        f.next(&self.state.budgets, self.nav_tried_for(id, root), |f, c| {
+            self.yield_of(f, c) <= most
+        })
+    }
+
+    /// How likely `c` (a candidate of frontier `f`) is to open a new screen ([`Yield`]).
+    fn yield_of(&self, f: &Frontier, c: &Candidate) -> Yield {
+        if c.order >= 1 {
+            return Yield::Unlikely;
+        }
+        if c.region == Region::Homogeneous {
+            let g = group_key(c);
+            if f.used.get(&g).copied().unwrap_or(0) >= 1 && !f.extra.contains_key(&g) {
+                return Yield::Unlikely;
+            }
+        }
+        match self.state.control_outcomes.get(&c.key) {
+            Some(o) if o.dead > 0 => Yield::Unlikely,
+            Some(o) if !o.varies && o.same_opens >= 2 => Yield::Unlikely,
+            _ => Yield::Likely,
+        }
+    }
+
+    /// Records what the explored control `key`, tried on `id`, did: it landed on
+    /// `landed` (`None`: outside the app), `below` being the screen under `id`.
+    fn record_control(
+        &mut self,
+        key: &str,
+        id: ScreenId,
+        below: Option<ScreenId>,
+        landed: Option<ScreenId>,
+    ) {
+        let o = self
+            .state
+            .control_outcomes
+            .entry(key.to_string())
+            .or_default();
+        match landed {
+            None => o.dead += 1,
+            Some(to) if to == id || Some(to) == below => o.dead += 1,
+            Some(to) => {
+                if o.varies {
+                    // Opened different screens: stays likely.
+                } else if o.opens.is_none() || o.opens == Some(to) {
+                    o.opens = Some(to);
+                    o.same_opens += 1;
+                } else {
+                    o.varies = true;
+                }
+            }
         }
     }
 
@@ -263,12 +375,13 @@ impl SageExplorer {
         graph: &UiGraph,
         from: ScreenId,
         with_back: bool,
+        most: Yield,
     ) -> Option<Vec<(ScreenId, Action)>> {
         let mut prev: BTreeMap<ScreenId, (ScreenId, Action)> = BTreeMap::new();
         let mut seen = BTreeSet::from([from]);
         let mut queue = VecDeque::from([from]);
         while let Some(u) = queue.pop_front() {
-            if u != from && self.has_work(u, graph.root) {
+            if u != from && self.has_work(u, graph.root, most) {
                 let mut path = Vec::new();
                 let mut cur = u;
                 while cur != from {
@@ -322,13 +435,72 @@ impl SageExplorer {
         };
         self.refresh(s, id);
 
-        // 1. Try the next candidate of the current screen.
-        let next = self
-            .state
-            .frontiers
-            .get(&id.0)
-            .and_then(|f| f.next(&self.state.budgets, self.nav_tried_for(id, s.graph.root)));
-        if let Some(ci) = next {
+        // 1. Try the next likely candidate of the current screen (any candidate once no
+        // reachable screen has likely work).
+        let most = if self.state.unlikely_phase {
+            Yield::Unlikely
+        } else {
+            Yield::Likely
+        };
+        if let Some(ci) = self.next_candidate(id, s.graph.root, most) {
+            return self.explore(s, dev, id, ci);
+        }
+
+        // 2. On the way to a screen with work: follow the replayed path.
+        if !self.state.route.is_empty() && self.state.route_from == Some(id) {
+            return self.follow(s, dev, id);
+        }
+        self.state.route.clear();
+
+        // 3. Nothing likely left here: return to the parent.
+        if !self.state.stack.is_empty() {
+            return self.back_to_parent(s, dev);
+        }
+
+        // 4. Replay a path through the graph to the nearest screen with likely work, then
+        // (once no screen has any) try this screen's unlikely candidates, then travel to
+        // the nearest screen with unlikely work.
+        // BACK edges depend on the back stack: use them only when nothing else leads on.
+        if let Some(path) = self
+            .plan(&s.graph, id, false, Yield::Likely)
+            .or_else(|| self.plan(&s.graph, id, true, Yield::Likely))
+        {
+            self.state.route = path;
+            return self.follow(s, dev, id);
+        }
+        // Likely work that no path reaches from here (a section entered by a tab switch,
+        // a screen below a lost back stack): a restart is one step and the paths from
+        // the root usually reach it; once only (a restart that found no path either
+        // goes on with the unlikely work).
+        if !self.state.restarted_idle && self.likely_work_anywhere(s.graph.root) {
+            self.state.restarted_idle = true;
+            return Ok(s
+                .restart(dev, "no path to a screen with likely controls")?
+                .is_some());
+        }
+        self.state.unlikely_phase = true;
+        if let Some(ci) = self.next_candidate(id, s.graph.root, Yield::Unlikely) {
+            return self.explore(s, dev, id, ci);
+        }
+        if let Some(path) = self
+            .plan(&s.graph, id, false, Yield::Unlikely)
+            .or_else(|| self.plan(&s.graph, id, true, Yield::Unlikely))
+        {
+            self.state.route = path;
+            return self.follow(s, dev, id);
+        }
+        self.nothing_reachable(s, dev, id)
+    }
+
+    /// Tries candidate `ci` of the current screen `id`.
+    fn explore(
+        &mut self,
+        s: &mut Session,
+        dev: &mut dyn Device,
+        id: ScreenId,
+        ci: usize,
+    ) -> ExploreResult<bool> {
+        {
             let f = self.state.frontiers.entry(id.0).or_default();
             let cand = f.candidates[ci].clone();
             f.candidates[ci].tried = true;
@@ -347,6 +519,10 @@ impl SageExplorer {
             self.state.restarted_idle = false;
             self.state.reopened = false;
             self.state.route.clear();
+            if l.new {
+                // New work may be likely again.
+                self.state.unlikely_phase = false;
+            }
             let landed = l.here.screen();
             if landed.is_none() {
                 return self.recover_after_explore(s, dev, id, &cand);
@@ -354,6 +530,8 @@ impl SageExplorer {
             if cand.region == Region::Homogeneous {
                 self.record_outcome(id, &cand, landed);
             }
+            let below = self.state.stack.last().copied();
+            self.record_control(&cand.key, id, below, landed);
             match landed {
                 Some(to) if to == id => {}
                 // Up to a screen below us ("Navigate up", a dialog's OK): the stack
@@ -364,16 +542,13 @@ impl SageExplorer {
                 }
                 Some(_) | None => self.state.stack.push(id),
             }
-            return Ok(true);
+            Ok(true)
         }
+    }
 
-        // 2. On the way to a screen with work: follow the replayed path.
-        if !self.state.route.is_empty() && self.state.route_from == Some(id) {
-            return self.follow(s, dev, id);
-        }
-        self.state.route.clear();
-
-        // 3. Nothing left here: return to the parent.
+    /// Returns to the screen below the current one with a BACK; a landing elsewhere is
+    /// recorded as an unexpected BACK and clears the walk-down stack.
+    fn back_to_parent(&mut self, s: &mut Session, dev: &mut dyn Device) -> ExploreResult<bool> {
         if let Some(parent) = self.state.stack.pop() {
             let Some(l) = s.act(dev, &Action::Back, None, "back")? else {
                 return Ok(false);
@@ -400,20 +575,18 @@ impl SageExplorer {
                 });
                 self.state.stack.clear();
             }
-            return Ok(true);
         }
+        Ok(true)
+    }
 
-        // 4. Replay a path through the graph to the nearest screen with work.
-        // BACK edges depend on the back stack: use them only when nothing else leads on.
-        if let Some(path) = self
-            .plan(&s.graph, id, false)
-            .or_else(|| self.plan(&s.graph, id, true))
-        {
-            self.state.route = path;
-            return self.follow(s, dev, id);
-        }
-
-        // 5. No path: one BACK (an overlay, a wall), then a restart, then stop.
+    /// No path to a screen with work: one BACK (an overlay, a wall), then a restart,
+    /// then stop.
+    fn nothing_reachable(
+        &mut self,
+        s: &mut Session,
+        dev: &mut dyn Device,
+        id: ScreenId,
+    ) -> ExploreResult<bool> {
         if self.state.back_tried != Some(id) {
             self.state.back_tried = Some(id);
             let Some(l) = s.act(dev, &Action::Back, None, "back")? else {
@@ -549,6 +722,12 @@ impl SageExplorer {
         let opens_another_app = moves.restarts == 0 && moves.dialog_taps == 0 && moves.backs > 0;
         if cand.region == Region::Homogeneous {
             self.record_outcome(id, cand, landed);
+        }
+        if opens_another_app {
+            self.record_control(&cand.key, id, None, None);
+        } else if let Some(to) = landed {
+            let below = stack.last().copied();
+            self.record_control(&cand.key, id, below, Some(to));
         }
         if landed.is_none() && !opens_another_app && cand.attempts < MAX_ATTEMPTS {
             let f = self.state.frontiers.entry(id.0).or_default();

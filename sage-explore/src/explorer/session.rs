@@ -112,6 +112,169 @@ pub struct RunStats {
     pub left_app: u64,
     /// Navigation moves replayed along graph edges.
     pub replays: u64,
+    /// Every step by what it was for and what it gave ([`StepPurpose`]); the counts
+    /// add up to `steps`.
+    #[serde(default)]
+    pub steps_by_purpose: StepsByPurpose,
+}
+
+/// What one step was for and what it gave: the step accounting of a run, the same for
+/// every policy and device. Outcome first: a step that added a graph screen is
+/// [`StepPurpose::NewScreen`] whatever it was meant to do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepPurpose {
+    /// The landing was a screen new to the graph.
+    NewScreen,
+    /// An exploring action that gave a transition the graph did not have, to a known
+    /// screen.
+    NewEdge,
+    /// A BACK meant to return to the screen below (to the parent, or off an overlay).
+    Back,
+    /// A move along known edges toward a screen with work left (a replayed path).
+    Navigation,
+    /// A restart or a start of the app by the policy (not forced by a fault).
+    Restart,
+    /// A step spent on a fault: a failed attempt performed again, a system dialog
+    /// dismissed, a BACK out of another app, a restart after a crash or dumps that kept
+    /// failing, a step whose landing could not be observed.
+    Recovery,
+    /// Wasted: the screen did not change (the same graph screen).
+    WastedNoChange,
+    /// Wasted: the target was an ad or promo (a distraction region).
+    WastedDistraction,
+    /// Wasted: the step left the app (another app, the launcher, a system dialog).
+    WastedOutside,
+    /// Wasted: an exploring action along a transition the graph already had.
+    WastedRepeat,
+}
+
+impl StepPurpose {
+    /// Every purpose, in report order.
+    pub const ALL: [StepPurpose; 10] = [
+        StepPurpose::NewScreen,
+        StepPurpose::NewEdge,
+        StepPurpose::Back,
+        StepPurpose::Navigation,
+        StepPurpose::Restart,
+        StepPurpose::Recovery,
+        StepPurpose::WastedNoChange,
+        StepPurpose::WastedDistraction,
+        StepPurpose::WastedOutside,
+        StepPurpose::WastedRepeat,
+    ];
+
+    /// The name used in `steps_by_purpose` and `events.jsonl`.
+    pub fn name(self) -> &'static str {
+        match self {
+            StepPurpose::NewScreen => "new_screen",
+            StepPurpose::NewEdge => "new_edge",
+            StepPurpose::Back => "back",
+            StepPurpose::Navigation => "navigation",
+            StepPurpose::Restart => "restart",
+            StepPurpose::Recovery => "recovery",
+            StepPurpose::WastedNoChange => "wasted_no_change",
+            StepPurpose::WastedDistraction => "wasted_distraction",
+            StepPurpose::WastedOutside => "wasted_outside",
+            StepPurpose::WastedRepeat => "wasted_repeat",
+        }
+    }
+
+    /// Whether the step is one of the wasted kinds.
+    pub fn is_wasted(self) -> bool {
+        matches!(
+            self,
+            StepPurpose::WastedNoChange
+                | StepPurpose::WastedDistraction
+                | StepPurpose::WastedOutside
+                | StepPurpose::WastedRepeat
+        )
+    }
+}
+
+/// Steps per [`StepPurpose`] (the `steps_by_purpose` object of summaries).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StepsByPurpose {
+    /// [`StepPurpose::NewScreen`].
+    pub new_screen: u64,
+    /// [`StepPurpose::NewEdge`].
+    pub new_edge: u64,
+    /// [`StepPurpose::Back`].
+    pub back: u64,
+    /// [`StepPurpose::Navigation`].
+    pub navigation: u64,
+    /// [`StepPurpose::Restart`].
+    pub restart: u64,
+    /// [`StepPurpose::Recovery`].
+    pub recovery: u64,
+    /// [`StepPurpose::WastedNoChange`].
+    pub wasted_no_change: u64,
+    /// [`StepPurpose::WastedDistraction`].
+    pub wasted_distraction: u64,
+    /// [`StepPurpose::WastedOutside`].
+    pub wasted_outside: u64,
+    /// [`StepPurpose::WastedRepeat`].
+    pub wasted_repeat: u64,
+}
+
+impl StepsByPurpose {
+    /// The count of `p`.
+    pub fn get(&self, p: StepPurpose) -> u64 {
+        match p {
+            StepPurpose::NewScreen => self.new_screen,
+            StepPurpose::NewEdge => self.new_edge,
+            StepPurpose::Back => self.back,
+            StepPurpose::Navigation => self.navigation,
+            StepPurpose::Restart => self.restart,
+            StepPurpose::Recovery => self.recovery,
+            StepPurpose::WastedNoChange => self.wasted_no_change,
+            StepPurpose::WastedDistraction => self.wasted_distraction,
+            StepPurpose::WastedOutside => self.wasted_outside,
+            StepPurpose::WastedRepeat => self.wasted_repeat,
+        }
+    }
+
+    fn slot(&mut self, p: StepPurpose) -> &mut u64 {
+        match p {
+            StepPurpose::NewScreen => &mut self.new_screen,
+            StepPurpose::NewEdge => &mut self.new_edge,
+            StepPurpose::Back => &mut self.back,
+            StepPurpose::Navigation => &mut self.navigation,
+            StepPurpose::Restart => &mut self.restart,
+            StepPurpose::Recovery => &mut self.recovery,
+            StepPurpose::WastedNoChange => &mut self.wasted_no_change,
+            StepPurpose::WastedDistraction => &mut self.wasted_distraction,
+            StepPurpose::WastedOutside => &mut self.wasted_outside,
+            StepPurpose::WastedRepeat => &mut self.wasted_repeat,
+        }
+    }
+
+    /// Counts one step of purpose `p`.
+    pub fn add(&mut self, p: StepPurpose) {
+        *self.slot(p) += 1;
+    }
+
+    /// Adds every count of `other`.
+    pub fn merge(&mut self, other: &StepsByPurpose) {
+        for p in StepPurpose::ALL {
+            *self.slot(p) += other.get(p);
+        }
+    }
+
+    /// All steps counted.
+    pub fn total(&self) -> u64 {
+        StepPurpose::ALL.iter().map(|p| self.get(*p)).sum()
+    }
+
+    /// The wasted steps (the four `wasted_*` kinds).
+    pub fn wasted(&self) -> u64 {
+        StepPurpose::ALL
+            .iter()
+            .filter(|p| p.is_wasted())
+            .map(|p| self.get(*p))
+            .sum()
+    }
 }
 
 /// One point of the per-step curve (`curve.csv`).
@@ -162,11 +325,17 @@ pub enum Event {
         region: Option<Region>,
         /// Why: `explore`, `back`, `replay`, `recover`.
         purpose: String,
+        /// What the step was for and gave, once its landing is known (step accounting).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        step_purpose: Option<StepPurpose>,
     },
     /// The app was restarted.
     Restart {
         /// Why.
         reason: String,
+        /// What the step was for and gave (step accounting).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        step_purpose: Option<StepPurpose>,
     },
     /// A transient device error; the call is retried.
     Retry {
@@ -282,6 +451,8 @@ pub struct Session {
     failures_in_row: u32,
     /// What the last [`Session::recover`] did.
     last_recovery: RecoveryMoves,
+    /// Whether [`Session::recover`] is running (its steps are fault recovery).
+    in_recovery: bool,
     package: String,
 }
 
@@ -338,6 +509,7 @@ impl Session {
             acted: false,
             left_by: None,
             last_recovery: RecoveryMoves::default(),
+            in_recovery: false,
             package: app_package.to_string(),
             failures_in_row: 0,
         }
@@ -371,6 +543,7 @@ impl Session {
             acted: false,
             left_by: None,
             last_recovery: RecoveryMoves::default(),
+            in_recovery: false,
             package,
             failures_in_row: 0,
         })
@@ -445,6 +618,71 @@ impl Session {
             step: self.state.stats.steps,
             event,
         });
+    }
+
+    /// Counts the step of the event at `event` (an `Act` or `Restart` record) as `p`
+    /// and tags the record with it.
+    fn account(&mut self, event: usize, p: StepPurpose) {
+        self.state.stats.steps_by_purpose.add(p);
+        if let Some(rec) = self.state.events.get_mut(event) {
+            match &mut rec.event {
+                Event::Act { step_purpose, .. } | Event::Restart { step_purpose, .. } => {
+                    *step_purpose = Some(p);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// What a performed action was for and gave ([`StepPurpose`]): outcome first (a new
+    /// screen), then the purpose the policy gave, then what changed.
+    fn classify_act(
+        &self,
+        from: Option<ScreenId>,
+        landing: &Landing,
+        purpose: &str,
+        distraction: bool,
+        new_edge: bool,
+    ) -> StepPurpose {
+        if landing.new {
+            return StepPurpose::NewScreen;
+        }
+        if self.in_recovery || purpose == "recover" {
+            return StepPurpose::Recovery;
+        }
+        if distraction {
+            return StepPurpose::WastedDistraction;
+        }
+        let to = match &landing.here {
+            Here::Screen { id } => *id,
+            Here::Outside { .. } => return StepPurpose::WastedOutside,
+            Here::Unknown => return StepPurpose::Recovery,
+        };
+        if purpose == "start app" {
+            return StepPurpose::Restart;
+        }
+        if from == Some(to) {
+            return StepPurpose::WastedNoChange;
+        }
+        match purpose {
+            "back" => StepPurpose::Back,
+            "replay" => StepPurpose::Navigation,
+            _ if new_edge || from.is_none() => StepPurpose::NewEdge,
+            _ => StepPurpose::WastedRepeat,
+        }
+    }
+
+    /// What a restart step was for and gave: a new screen (the first launch), fault
+    /// recovery (inside [`Session::recover`], or after dumps that kept failing), else a
+    /// restart.
+    fn classify_restart(&self, l: &Landing, reason: &str) -> StepPurpose {
+        if l.new {
+            StepPurpose::NewScreen
+        } else if self.in_recovery || reason == "no usable dump" {
+            StepPurpose::Recovery
+        } else {
+            StepPurpose::Restart
+        }
     }
 
     fn push_curve(&mut self) {
@@ -700,8 +938,18 @@ impl Session {
         }
         let from = self.state.here.screen();
         let before_xml = self.last_xml.clone();
+        let distraction = match (region, from, action.target(), self.current.as_ref()) {
+            (Some(r), _, _, _) => r == Region::Distraction,
+            (None, Some(_), Some(t), Some(screen)) => {
+                super::region::target_region(screen, t, dev.screen_size())
+                    == Some(Region::Distraction)
+            }
+            _ => false,
+        };
         let mut attempts = 0u32;
         let mut waits = 0u32;
+        // The last attempt's event, until its step is counted.
+        let mut pending: Option<usize> = None;
         let landing = loop {
             let result = dev.perform(action);
             if let Err(e) = &result {
@@ -722,6 +970,9 @@ impl Session {
                             self.state.stats.left_app += 1;
                         }
                         self.left_by = None;
+                        if let Some(e) = pending.take() {
+                            self.account(e, StepPurpose::Recovery);
+                        }
                         self.push_curve();
                         return Ok(Some(l));
                     }
@@ -730,11 +981,17 @@ impl Session {
             }
             self.state.stats.steps += 1;
             attempts += 1;
+            if let Some(e) = pending.take() {
+                // The attempt before failed and is performed again: fault recovery.
+                self.account(e, StepPurpose::Recovery);
+            }
+            pending = Some(self.state.events.len());
             self.log(Event::Act {
                 from,
                 action: action.clone(),
                 region,
                 purpose: purpose.to_string(),
+                step_purpose: None,
             });
             match result {
                 Ok(()) => {
@@ -767,6 +1024,22 @@ impl Session {
                 Err(e) => return Err(self.fatal(e)),
             }
         };
+        let new_edge = match (from, landing.here.screen()) {
+            (Some(f), Some(t)) => {
+                let sig = action.signature();
+                f != t
+                    && !self
+                        .graph
+                        .outgoing(f)
+                        .iter()
+                        .any(|(v, tr)| *v == t && tr.action.signature() == sig)
+            }
+            _ => false,
+        };
+        let p = self.classify_act(from, &landing, purpose, distraction, new_edge);
+        if let Some(e) = pending.take() {
+            self.account(e, p);
+        }
         if let (Some(f), Some(t)) = (from, landing.here.screen()) {
             self.record_executed(f, t, action.clone(), region);
         }
@@ -823,8 +1096,13 @@ impl Session {
         let mut waits = 0u32;
         let before = self.state.here.screen();
         let before_xml = self.last_xml.clone();
+        // The last attempt's event, until its step is counted.
+        let mut pending: Option<usize> = None;
         loop {
             if self.remaining() == 0 {
+                if let Some(e) = pending.take() {
+                    self.account(e, StepPurpose::Recovery);
+                }
                 return Ok(None);
             }
             let result = dev.restart_app();
@@ -845,13 +1123,20 @@ impl Session {
             self.state.stats.steps += 1;
             self.state.stats.restarts += 1;
             self.left_by = None;
+            if let Some(e) = pending.take() {
+                self.account(e, StepPurpose::Recovery);
+            }
+            let event = self.state.events.len();
+            pending = Some(event);
             self.log(Event::Restart {
                 reason: reason.to_string(),
+                step_purpose: None,
             });
             self.acted = true;
             match result {
                 Ok(()) => {
                     let l = self.observe(dev)?;
+                    self.account(event, self.classify_restart(&l, reason));
                     if tries > 0 && l.here.screen().is_some() {
                         self.state.stats.faults_recovered += 1;
                         self.log(Event::Recovered {
@@ -877,11 +1162,13 @@ impl Session {
                         self.log(Event::Recovered {
                             what: "restart error".into(),
                         });
+                        self.account(event, self.classify_restart(&l, reason));
                         self.push_curve();
                         return Ok(Some(l));
                     }
                     self.push_curve();
                     if tries > self.state.config.action_retries + 2 {
+                        self.account(event, StepPurpose::Recovery);
                         return Ok(Some(l));
                     }
                 }
@@ -907,9 +1194,17 @@ impl Session {
         self.state.stats.steps += 1;
         self.state.stats.restarts += 1;
         self.left_by = None;
+        let event = self.state.events.len();
         self.log(Event::Restart {
             reason: format!("stop: {reason}"),
+            step_purpose: None,
         });
+        let p = if self.in_recovery {
+            StepPurpose::Recovery
+        } else {
+            StepPurpose::Restart
+        };
+        self.account(event, p);
         self.acted = true;
         match result {
             Ok(()) => {}
@@ -937,6 +1232,13 @@ impl Session {
     /// screen now shown is that action's landing, and its transition is recorded as
     /// for any action (executed, and its landing observed).
     pub fn recover(&mut self, dev: &mut dyn Device) -> ExploreResult<Option<Landing>> {
+        let outer = std::mem::replace(&mut self.in_recovery, true);
+        let r = self.recover_inner(dev);
+        self.in_recovery = outer;
+        r
+    }
+
+    fn recover_inner(&mut self, dev: &mut dyn Device) -> ExploreResult<Option<Landing>> {
         let mut backs = 0;
         self.last_recovery = RecoveryMoves::default();
         if self.state.here.screen().is_some() {

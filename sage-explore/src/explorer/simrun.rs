@@ -13,7 +13,7 @@ use super::metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality
 use super::output::{files, save_run};
 use super::region::{HeuristicAnnotator, RegionAnnotator};
 use super::sage::Budgets;
-use super::session::RunConfig;
+use super::session::{RunConfig, StepsByPurpose};
 use super::{Explorer, Policy};
 use crate::device::Device;
 use crate::error::{ExploreError, ExploreResult};
@@ -159,6 +159,9 @@ pub struct SimRunReport {
     /// Churn of the run's observations (see [`ChurnCount`]).
     #[serde(default)]
     pub churn: ChurnCount,
+    /// Every step by what it was for and what it gave (the step accounting).
+    #[serde(default)]
+    pub steps_by_purpose: StepsByPurpose,
 }
 
 /// What a simulated run keeps in `checkpoint.extra["sim"]`.
@@ -417,6 +420,7 @@ pub fn explore_sim_with(
         marks: extra.marks.clone(),
         exhausted: ex.is_exhausted(),
         churn: churn.count,
+        steps_by_purpose: stats.steps_by_purpose,
     };
     Ok((ex, report))
 }

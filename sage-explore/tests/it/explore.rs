@@ -166,6 +166,52 @@ fn unexpected_back_landings_become_edges() {
     assert!(found, "no run met an unexpected BACK");
 }
 
+/// Every step of every policy is classified once: the `steps_by_purpose` counts add up
+/// to the steps, equal the tags of the `act`/`restart` events, and agree with what the
+/// graph shows (a step that added a screen is `new_screen`, and there are as many as
+/// screens found by steps).
+#[test]
+fn every_step_is_accounted_by_purpose() {
+    use sage_explore::{StepPurpose, StepsByPurpose};
+    let a = app(7);
+    for (p, faults) in [
+        (Policy::Sage, FaultConfig::none()),
+        (Policy::Sage, FaultConfig::all(0.1)),
+        (Policy::DfsGreedy, FaultConfig::none()),
+        (Policy::Random, FaultConfig::all(0.1)),
+        (Policy::Oracle, FaultConfig::none()),
+    ] {
+        let d = tempfile::tempdir().unwrap();
+        let r = run(&a, p, 150, faults, Some(d.path()));
+        let by = r.steps_by_purpose;
+        assert_eq!(by.total(), r.steps, "{p}: {by:?}");
+        let cp = load_run(d.path()).unwrap();
+        let mut tagged = StepsByPurpose::default();
+        for e in &cp.session.events {
+            match &e.event {
+                Event::Act { step_purpose, .. } | Event::Restart { step_purpose, .. } => {
+                    tagged.add(step_purpose.unwrap_or_else(|| panic!("{p}: untagged step {e:?}")));
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(tagged, by, "{p}");
+        let new_obs = cp
+            .session
+            .events
+            .iter()
+            .filter(|e| matches!(e.event, Event::Observe { new: true, .. }))
+            .count() as u64;
+        assert!(by.new_screen <= new_obs && by.new_screen > 0, "{p}: {by:?}");
+        assert!(
+            by.get(StepPurpose::NewScreen) * 2 > r.unique_screens,
+            "{p}: {by:?}"
+        );
+        let line = std::fs::read_to_string(d.path().join(files::EVENTS)).unwrap();
+        assert!(line.contains("\"step_purpose\":\"new_screen\""), "{p}");
+    }
+}
+
 #[test]
 fn faults_are_survived() {
     let a = app(6);
