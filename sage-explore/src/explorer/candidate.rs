@@ -57,6 +57,37 @@ pub fn toggle(node: &Node) -> bool {
         .any(|c| node.class.ends_with(c))
 }
 
+/// Whether node `i` is a settings row that holds a toggle: a clickable container whose
+/// descendants (at most three levels down) include a switch or checkbox and no other
+/// clickable control. Tapping the row flips the toggle, as tapping the switch does.
+pub fn toggle_row(screen: &Screen, i: usize) -> bool {
+    let mut has_toggle = false;
+    for n in &screen.nodes {
+        let mut p = n.parent;
+        let mut depth = 0;
+        while let Some(pi) = p {
+            depth += 1;
+            if pi as usize == i {
+                break;
+            }
+            if depth >= 3 {
+                p = None;
+                break;
+            }
+            p = screen.nodes.get(pi as usize).and_then(|x| x.parent);
+        }
+        if p.is_none() {
+            continue;
+        }
+        if toggle(n) {
+            has_toggle = true;
+        } else if n.flags.clickable {
+            return false;
+        }
+    }
+    has_toggle
+}
+
 /// The semantic signature of a control: short class, short resource-id and a label with
 /// digits folded (`Item 12` and `Item 13` share `item ##`), lowercased and capped. The
 /// text of edit fields and toggles is left out: it is what was typed, or ON/OFF.
@@ -128,7 +159,8 @@ pub fn scroll_action(screen: &Screen, node: &Node, finger_up: bool) -> Action {
 /// clickable without text or description nested in a clickable parent (a switch
 /// widget inside its row) is left to the parent.
 ///
-/// Inside a region, plain taps come first, then toggles, text entry and long presses
+/// Inside a region, plain taps come first, then toggles (and rows holding one,
+/// [`toggle_row`]), text entry and long presses
 /// ([`Candidate::order`] 1), then scrolls (2): they rarely open a screen. A scroll of a
 /// list whose items are homogeneous shares the items' budget group.
 pub fn sage_candidates(screen: &Screen, regions: &RegionMap, size: (u32, u32)) -> Vec<Candidate> {
@@ -187,7 +219,8 @@ pub fn sage_candidates(screen: &Screen, regions: &RegionMap, size: (u32, u32)) -
             let action = Action::Tap {
                 target: Target::of(screen, node),
             };
-            push(&mut out, action, here, u8::from(toggle), "tap", node);
+            let order = u8::from(toggle || toggle_row(screen, i));
+            push(&mut out, action, here, order, "tap", node);
         }
         if node.flags.long_clickable && !node.flags.clickable {
             let action = Action::LongPress {

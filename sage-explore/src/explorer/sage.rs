@@ -74,6 +74,15 @@ fn rank(region: Region) -> u8 {
     }
 }
 
+/// A candidate key without its place (`tap@1,2,3,4|sig` to `tap|sig`): what the
+/// control is, wherever it is drawn.
+fn kind_and_signature(key: &str) -> String {
+    match (key.split_once('@'), key.split_once('|')) {
+        (Some((kind, _)), Some((_, sig))) => format!("{kind}|{sig}"),
+        _ => key.to_string(),
+    }
+}
+
 fn group_key(c: &Candidate) -> String {
     format!("{:?}:{}", c.region, c.group)
 }
@@ -315,6 +324,14 @@ impl SageExplorer {
                 return Yield::Unlikely;
             }
         }
+        if self
+            .state
+            .control_outcomes
+            .get(&kind_and_signature(&c.key))
+            .is_some_and(|o| o.dead > 0)
+        {
+            return Yield::Unlikely;
+        }
         match self.state.control_outcomes.get(&c.key) {
             Some(o) if o.dead > 0 => Yield::Unlikely,
             Some(o) if !o.varies && o.same_opens >= 2 => Yield::Unlikely,
@@ -331,6 +348,19 @@ impl SageExplorer {
         below: Option<ScreenId>,
         landed: Option<ScreenId>,
     ) {
+        let dead = match landed {
+            None => true,
+            Some(to) => to == id || Some(to) == below,
+        };
+        if dead {
+            // A control that did nothing is likely to do nothing wherever it sits (a
+            // detail page's buttons move with the length of its title).
+            self.state
+                .control_outcomes
+                .entry(kind_and_signature(key))
+                .or_default()
+                .dead += 1;
+        }
         let o = self
             .state
             .control_outcomes
