@@ -187,6 +187,10 @@ pub struct SageState {
     /// candidates are tried then, until a new screen is found.
     #[serde(default)]
     pub unlikely_phase: bool,
+    /// The screen whose BACK did nothing (a dialog that swallows BACK): its own
+    /// controls, even unlikely ones (Cancel, OK), are the way off it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub back_stuck: Option<ScreenId>,
 }
 
 /// What one control (a candidate key: kind, place and semantic signature) did on the
@@ -498,6 +502,13 @@ impl SageExplorer {
             self.state.route = path;
             return self.follow(s, dev, id);
         }
+        // BACK did nothing here: leave by the screen's own controls (a dialog's Cancel)
+        // rather than by a restart.
+        if self.state.back_stuck == Some(id) {
+            if let Some(ci) = self.next_candidate(id, s.graph.root, Yield::Unlikely) {
+                return self.explore(s, dev, id, ci);
+            }
+        }
         // Likely work that no path reaches from here (a section entered by a tab switch,
         // a screen below a lost back stack): a restart is one step and the paths from
         // the root usually reach it; once only (a restart that found no path either
@@ -580,9 +591,13 @@ impl SageExplorer {
     /// recorded as an unexpected BACK and clears the walk-down stack.
     fn back_to_parent(&mut self, s: &mut Session, dev: &mut dyn Device) -> ExploreResult<bool> {
         if let Some(parent) = self.state.stack.pop() {
+            let before = s.here().screen();
             let Some(l) = s.act(dev, &Action::Back, None, "back")? else {
                 return Ok(false);
             };
+            if l.here.screen().is_some() && l.here.screen() == before {
+                self.state.back_stuck = before;
+            }
             let mut landed = l.here.clone();
             if landed.screen().is_none() {
                 // A system dialog over the app after the BACK (an ANR), a crash, a dump
