@@ -129,7 +129,8 @@ pub enum StepPurpose {
     /// An exploring action that gave a transition the graph did not have, to a known
     /// screen.
     NewEdge,
-    /// A BACK meant to return to the screen below (to the parent, or off an overlay).
+    /// A BACK meant to return to the screen below (to the parent, or off an overlay),
+    /// or any action that returned to the screen the run came from (an up arrow).
     Back,
     /// A move along known edges toward a screen with work left (a replayed path).
     Navigation,
@@ -453,6 +454,9 @@ pub struct Session {
     last_recovery: RecoveryMoves,
     /// Whether [`Session::recover`] is running (its steps are fault recovery).
     in_recovery: bool,
+    /// The in-app screen the run was on before the current one (for the step
+    /// accounting: an action that lands there is a return, like BACK).
+    came_from: Option<ScreenId>,
     package: String,
 }
 
@@ -510,6 +514,7 @@ impl Session {
             left_by: None,
             last_recovery: RecoveryMoves::default(),
             in_recovery: false,
+            came_from: None,
             package: app_package.to_string(),
             failures_in_row: 0,
         }
@@ -544,6 +549,7 @@ impl Session {
             left_by: None,
             last_recovery: RecoveryMoves::default(),
             in_recovery: false,
+            came_from: None,
             package,
             failures_in_row: 0,
         })
@@ -667,6 +673,8 @@ impl Session {
         match purpose {
             "back" => StepPurpose::Back,
             "replay" => StepPurpose::Navigation,
+            // An up arrow, a dialog's Cancel: a return to the screen the run came from.
+            _ if from.is_some() && self.came_from == Some(to) => StepPurpose::Back,
             _ if new_edge || from.is_none() => StepPurpose::NewEdge,
             _ => StepPurpose::WastedRepeat,
         }
@@ -1042,6 +1050,9 @@ impl Session {
         }
         if let (Some(f), Some(t)) = (from, landing.here.screen()) {
             self.record_executed(f, t, action.clone(), region);
+            if f != t {
+                self.came_from = Some(f);
+            }
         }
         if matches!(landing.here, Here::Outside { .. }) {
             self.state.stats.left_app += 1;
@@ -1123,6 +1134,7 @@ impl Session {
             self.state.stats.steps += 1;
             self.state.stats.restarts += 1;
             self.left_by = None;
+            self.came_from = None;
             if let Some(e) = pending.take() {
                 self.account(e, StepPurpose::Recovery);
             }
@@ -1194,6 +1206,7 @@ impl Session {
         self.state.stats.steps += 1;
         self.state.stats.restarts += 1;
         self.left_by = None;
+        self.came_from = None;
         let event = self.state.events.len();
         self.log(Event::Restart {
             reason: format!("stop: {reason}"),
