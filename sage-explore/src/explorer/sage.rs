@@ -319,7 +319,10 @@ impl SageExplorer {
 
     /// How likely `c` (a candidate of frontier `f`) is to open a new screen ([`Yield`]).
     fn yield_of(&self, f: &Frontier, c: &Candidate) -> Yield {
-        if c.order >= 1 {
+        // Checkable navigation items (a drawer's menu rows, tabs) select a section: they
+        // are not toggles.
+        let nav_item = c.region == Region::Navigation && matches!(c.action, Action::Tap { .. });
+        if c.order >= 1 && !nav_item {
             return Yield::Unlikely;
         }
         if c.region == Region::Homogeneous {
