@@ -292,6 +292,7 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
         &inputs,
     )?;
     let cfg = config(&a.output, parse_weights(&a.weights)?);
+    let owned = crate::owned::OwnedDir::open(&a.output.out, OWNER, "--out")?;
     let model = teacher_model(&a.output)?;
     let start = Instant::now();
     let records = read_perturbed(&a.perturbed)?;
@@ -310,7 +311,7 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
         builder.add_graph(g, dir.clone());
     }
     builder.add_perturbed(records)?;
-    finish(builder, &a.output, model.as_ref(), start)
+    finish(builder, &a.output, model.as_ref(), start, owned)
 }
 
 fn aitz_files(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
@@ -337,6 +338,7 @@ fn aitz_files(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
 
 fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     let cfg = config(&a.output, [1.0; 6]);
+    let owned = crate::owned::OwnedDir::open(&a.output.out, OWNER, "--out")?;
     let model = teacher_model(&a.output)?;
     let start = Instant::now();
     let mut files = Vec::new();
@@ -351,14 +353,19 @@ fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     for f in &files {
         builder.add_episode(import_aitz(f)?);
     }
-    finish(builder, &a.output, model.as_ref(), start)
+    finish(builder, &a.output, model.as_ref(), start, owned)
 }
+
+/// The owner of a dataset folder in its manifest (`sage dataset build` and `import`
+/// write the same kind of folder).
+const OWNER: &str = "dataset";
 
 fn finish(
     builder: DatasetBuilder<'_>,
     o: &OutputArgs,
     model: Option<&Arc<crate::vlm::Vlm>>,
     start: Instant,
+    owned: crate::owned::OwnedDir,
 ) -> anyhow::Result<Outcome> {
     let ds = builder.build()?;
     let teacher: Box<dyn Teacher> = match model {
@@ -370,6 +377,15 @@ fn finish(
     };
     let stats: DatasetStats = write_dataset(&ds, &o.out, teacher.as_ref())
         .with_context(|| format!("writing the dataset into {}", o.out.display()))?;
+    let stale = owned.finish()?;
+    if !stale.is_empty() {
+        eprintln!(
+            "removed {} stale files of an earlier export from {} (e.g. {})",
+            stale.len(),
+            o.out.display(),
+            sage_graph::safe_io::escape_control(&stale[0])
+        );
+    }
     let secs = start.elapsed().as_secs_f64();
     if o.json {
         let mut v = serde_json::to_value(&stats)?;

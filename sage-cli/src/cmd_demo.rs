@@ -119,7 +119,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<Outcome> {
         bootstrap: args.bootstrap,
         tasks: args.tasks,
     };
+    // The output folder's rule (crate::owned): stale files of an earlier run removed.
+    let owned = crate::owned::OwnedDir::open(&cfg.out, "demo", "--out")?;
     let summary = run_demo(&cfg)?;
+    owned.finish()?;
     if args.json {
         print_json(&summary.to_json())?;
     } else {

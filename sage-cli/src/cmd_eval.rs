@@ -510,7 +510,8 @@ fn write_verdicts(path: &Path, scored: &sage_eval::Scored) -> anyhow::Result<()>
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))?;
+    sage_graph::write_atomic(path, out.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 

@@ -442,10 +442,83 @@ fn summary_json(r: &SimRunReport, seconds: f64) -> serde_json::Value {
     })
 }
 
+/// `sage explore --resume DIR` of a run on an ADB device: continues it on the device
+/// it recorded, or on the one `--device adb:SERIAL` names (a device that came back
+/// under another serial), with the recorded settings (`--steps` is the new total).
+fn resume_adb(
+    a: &RunArgs,
+    dir: &Path,
+    cp: &sage_explore::Checkpoint,
+    adb: crate::adb::AdbExtra,
+    mut settings: SimRunSettings,
+) -> anyhow::Result<Outcome> {
+    let shown = dir.display();
+    if let Some(given) = a.app.first() {
+        if *given != adb.app {
+            bail!(
+                "--resume {shown}: the run explored {}, not {given}",
+                adb.app
+            );
+        }
+    }
+    let devices = match a.devices.as_slice() {
+        [] => vec![format!("adb:{}", adb.serial)],
+        [one] if one.starts_with("adb:") => vec![one.clone()],
+        _ => bail!(
+            "--resume {shown}: the run explored adb:{} alone; give at most one --device adb:SERIAL to continue it on",
+            adb.serial
+        ),
+    };
+    if let Some(n) = a.steps {
+        settings.steps = n;
+    }
+    if let Some(n) = a.checkpoint_every {
+        settings.checkpoint_every = Some(n);
+    }
+    let done = cp.session.stats.steps;
+    if settings.steps < done {
+        bail!(
+            "--steps {} is less than the {done} steps already done; --steps is the new total",
+            settings.steps
+        );
+    }
+    let out = a.out.clone().unwrap_or_else(|| dir.to_path_buf());
+    let owned = owned_out(&out, true)?;
+    let model = run_model(&settings, &a.vlm, &out)?;
+    let parts = |package: &str| model_parts(model.as_ref(), &settings, &a.vlm, package);
+    let r = crate::adb::explore_cli(
+        &devices,
+        std::slice::from_ref(&adb.app),
+        &settings,
+        &out,
+        a.json,
+        &parts,
+        Some(cp),
+    );
+    owned.finish()?;
+    r
+}
+
+/// The run folder under the output folders' rule (crate::owned): a new run into the
+/// folder of an earlier one removes the earlier run's files it did not write again; a
+/// resumed run (`continued`) keeps them all.
+fn owned_out(out: &Path, continued: bool) -> anyhow::Result<crate::owned::OwnedDir> {
+    if continued {
+        crate::owned::OwnedDir::continue_in(out, "explore", "--out")
+    } else {
+        crate::owned::OwnedDir::open(out, "explore", "--out")
+    }
+}
+
 fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
     let started = Instant::now();
     let (settings, app_spec, devices, out, cp, seconds_before) = if let Some(dir) = &a.resume {
         let cp = load_run(dir).with_context(|| format!("--resume {}", dir.display()))?;
+        let adb =
+            crate::adb::recorded_adb(&cp).with_context(|| format!("--resume {}", dir.display()))?;
+        if let Some((adb, s)) = adb {
+            return resume_adb(a, dir, &cp, adb, s);
+        }
         let mut s =
             recorded_settings(&cp).with_context(|| format!("--resume {}", dir.display()))?;
         let cli = cp.extra.get("cli").cloned().unwrap_or_default();
@@ -515,11 +588,16 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
     }
     if devices.iter().any(|d| d.starts_with("adb:")) {
         if cp.is_some() {
-            bail!("--resume of a run on ADB devices is not supported; start a new run");
+            bail!(
+                "--resume of a simulated run cannot go on on an ADB device; resume it without --device"
+            );
         }
+        let owned = owned_out(&out, false)?;
         let model = run_model(&settings, &a.vlm, &out)?;
         let parts = |package: &str| model_parts(model.as_ref(), &settings, &a.vlm, package);
-        return crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json, &parts);
+        let r = crate::adb::explore_cli(&devices, &a.app, &settings, &out, a.json, &parts, None);
+        owned.finish()?;
+        return r;
     }
     let app = match open_device(&app_spec, &devices)? {
         OpenedDevice::Sim(app) => app,
@@ -533,9 +611,10 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
     let bar = progress(settings.steps, settings.policy.name());
     bar.set_position(done_before);
     let mut tick = |ex: &sage_explore::Explorer| bar.set_position(ex.session().steps());
+    let owned = owned_out(&out, cp.is_some())?;
     let model = run_model(&settings, &a.vlm, &out)?;
     let parts = model_parts(model.as_ref(), &settings, &a.vlm, &app.package)?;
-    let (_, report) = sage_explore::explore_sim_with(
+    let run = sage_explore::explore_sim_with(
         app,
         &settings,
         parts,
@@ -543,9 +622,10 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         cp.as_ref(),
         &cli,
         &mut tick,
-    )
-    .with_context(|| format!("exploring {app_spec}"))?;
+    );
     bar.finish_and_clear();
+    owned.finish()?;
+    let (_, report) = run.with_context(|| format!("exploring {app_spec}"))?;
     let seconds = seconds_before + started.elapsed().as_secs_f64();
     // Record the total time for a later resume.
     if let Ok(mut cp) = load_run(&out) {

@@ -692,7 +692,7 @@ fn run_corpus(a: &CorpusArgs) -> anyhow::Result<Outcome> {
             let i = f % a.screens;
             let s = sage_graph::corpus::recapture(&distinct[i], (f / a.screens) as u32);
             let path = a.out.join(format!("s{i:05}_{f:06}.xml"));
-            std::fs::write(&path, s.to_xml())
+            sage_graph::write_atomic(&path, s.to_xml().as_bytes())
                 .with_context(|| format!("cannot write {}", path.display()))?;
             bar.inc(1);
             Ok(())

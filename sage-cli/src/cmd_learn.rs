@@ -172,10 +172,18 @@ fn parse_regime(s: &str) -> Result<Regime, String> {
 
 /// Runs `sage learn`.
 pub fn run(args: LearnArgs) -> anyhow::Result<Outcome> {
-    match args.command {
-        LearnCommand::Train(a) => run_train(&a),
-        LearnCommand::Compare(a) => run_compare(&a),
-    }
+    // The output folder's rule (crate::owned): stale files of an earlier run removed.
+    let (out, owner) = match &args.command {
+        LearnCommand::Train(a) => (&a.out, "learn train"),
+        LearnCommand::Compare(a) => (&a.out, "learn compare"),
+    };
+    let owned = crate::owned::OwnedDir::open(out, owner, "--out")?;
+    let outcome = match &args.command {
+        LearnCommand::Train(a) => run_train(a),
+        LearnCommand::Compare(a) => run_compare(a),
+    }?;
+    owned.finish()?;
+    Ok(outcome)
 }
 
 fn train_bar(total: u64, what: &str) -> indicatif::ProgressBar {
@@ -355,7 +363,8 @@ fn write_preds(path: &Path, preds: &[sage_eval::Prediction]) -> anyhow::Result<(
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    sage_graph::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
@@ -605,9 +614,9 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             }
             let pooled = OnlineReport::pool(&runs, BootstrapConfig { b: 0, ..boot })?;
             let path = a.out.join("eval").join(format!("online_{}.json", m.name));
-            std::fs::write(
+            sage_graph::write_atomic(
                 &path,
-                serde_json::to_string_pretty(&pooled.to_json())? + "\n",
+                (serde_json::to_string_pretty(&pooled.to_json())? + "\n").as_bytes(),
             )
             .with_context(|| format!("writing {}", path.display()))?;
             if m.model.config.regime == Regime::NoPrior {
@@ -642,7 +651,7 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
         notes,
     };
     let md = comparison_table(&table);
-    std::fs::write(a.out.join("table.md"), &md)
+    sage_graph::write_atomic(&a.out.join("table.md"), md.as_bytes())
         .with_context(|| format!("writing {}", a.out.join("table.md").display()))?;
     let json = serde_json::json!({
         "table": table,
@@ -653,9 +662,9 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             "priors": x.priors.len()})).collect::<Vec<_>>(),
         "train_apps": train_apps.len(),
     });
-    std::fs::write(
-        a.out.join("table.json"),
-        serde_json::to_string_pretty(&json)? + "\n",
+    sage_graph::write_atomic(
+        &a.out.join("table.json"),
+        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )
     .with_context(|| format!("writing {}", a.out.join("table.json").display()))?;
     if a.json {

@@ -352,7 +352,7 @@ fn run_monkey(a: &RunArgs) -> anyhow::Result<Outcome> {
             observes += 1;
             if let (Some(dir), Some(png)) = (&a.screenshots, &obs.screenshot) {
                 let path = dir.join(format!("{observes:06}.png"));
-                std::fs::write(&path, png)
+                sage_graph::write_atomic(&path, png)
                     .with_context(|| format!("writing {}", path.display()))?;
             }
             if let Some(t) = dev.observed_truth() {

@@ -21,6 +21,7 @@ mod cmd_priors;
 mod cmd_sim;
 mod demo;
 mod outputs;
+mod owned;
 
 /// sage: turn autonomous exploration of mobile apps into reliable knowledge for GUI
 /// agents, and measure whether agents use that knowledge well.

@@ -78,6 +78,21 @@ pub enum ExploreError {
     /// A generator or drift parameter is out of range.
     #[error("{0}")]
     Parameter(String),
+    /// A run stopped on a fatal error after saving what it found (`checkpoint.json`,
+    /// `graph.json`, `curve.csv`, `events.jsonl`) into `dir`, to resume from.
+    #[error(
+        "{error}; the run so far ({steps} steps) is saved in {}: continue it with `sage explore --resume {}`",
+        dir.display(),
+        dir.display()
+    )]
+    Stopped {
+        /// Steps done when the run stopped.
+        steps: u64,
+        /// The run folder holding the checkpoint.
+        dir: PathBuf,
+        /// Why it stopped.
+        error: Box<ExploreError>,
+    },
 }
 
 /// `Result` with [`ExploreError`].

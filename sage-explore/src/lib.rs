@@ -37,6 +37,6 @@ pub use explorer::{
     SimRunReport, SimRunSettings, TraceFlag, TruthLog, TruthTap, control_key, curve_csv,
     dedup_quality, droidbot_events, droidbot_inputs, droidbot_run_churn, droidbot_state_key,
     droidbot_view_str, events_jsonl, explore_sim, explore_sim_with, false_merges, files, load_run,
-    normalised_bounds, recorded_settings, sage_candidates, save_run, semantic_signature,
+    normalised_bounds, recorded_settings, sage_candidates, save_run, semantic_signature, stopped,
     write_atomic,
 };

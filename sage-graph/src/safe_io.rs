@@ -175,12 +175,16 @@ pub fn resolve_inside(root: &Path, path: &Path) -> Result<PathBuf> {
 }
 
 /// Every file below `root` (sorted) that `keep` accepts, each visited once: symbolic
-/// links to folders are followed, but a folder already visited (a link loop, two links
+/// links to folders inside `root` are followed (never one that resolves outside it),
+/// but a folder already visited (a link loop, two links
 /// to one folder) is not entered again, and a file reached twice (a link to a file of
 /// the walk) is listed once, under the first name found in sorted order. Entries that
 /// are not regular files are listed too (the reader refuses them by name), so that a
 /// FIFO among the dumps is reported rather than skipped in silence.
 pub fn walk_files(root: &Path, keep: &dyn Fn(&Path) -> bool) -> Result<Vec<PathBuf>> {
+    // Links to folders outside the root are not entered (a link to `/` would walk the
+    // machine).
+    let root_real = std::fs::canonicalize(root).ok();
     let mut seen_dirs: HashSet<(u64, u64)> = HashSet::new();
     let mut seen_files: HashSet<(u64, u64)> = HashSet::new();
     let mut out = Vec::new();
@@ -202,7 +206,14 @@ pub fn walk_files(root: &Path, keep: &dyn Fn(&Path) -> bool) -> Result<Vec<PathB
                 continue;
             };
             if m.is_dir() {
-                if seen_dirs.insert(file_id(&m)) {
+                let linked =
+                    std::fs::symlink_metadata(&q).is_ok_and(|l| l.file_type().is_symlink());
+                let inside = !linked
+                    || match (&root_real, std::fs::canonicalize(&q)) {
+                        (Some(r), Ok(real)) => real.starts_with(r),
+                        _ => false,
+                    };
+                if inside && seen_dirs.insert(file_id(&m)) {
                     subdirs.push(q);
                 }
             } else if keep(&q) && (!m.is_file() || seen_files.insert(file_id(&m))) {

@@ -201,16 +201,26 @@ impl Model {
             .map(|(n, v)| ((*n).to_string(), v.as_tensor().clone()))
             .collect();
         let path = dir.join(WEIGHTS_FILE);
-        candle_core::safetensors::save(&tensors, &path).map_err(|e| LearnError::Model {
-            path: path.clone(),
-            message: format!("writing the weights: {e}"),
-        })?;
+        // Into a temporary file renamed into place: a kill leaves no cut weights.
+        let tmp = dir.join(format!(".{WEIGHTS_FILE}.tmp.{}", std::process::id()));
+        candle_core::safetensors::save(&tensors, &tmp)
+            .map_err(|e| LearnError::Model {
+                path: path.clone(),
+                message: format!("writing the weights: {e}"),
+            })
+            .and_then(|()| std::fs::rename(&tmp, &path).map_err(|e| LearnError::io(&path, e)))
+            .inspect_err(|_| {
+                let _ = std::fs::remove_file(&tmp);
+            })?;
         let cfg = dir.join(CONFIG_FILE);
         let text = serde_json::to_string_pretty(&self.config).map_err(|e| LearnError::Model {
             path: cfg.clone(),
             message: e.to_string(),
         })? + "\n";
-        std::fs::write(&cfg, text).map_err(|e| LearnError::io(&cfg, e))
+        sage_graph::write_atomic(&cfg, text.as_bytes()).map_err(|e| LearnError::Model {
+            path: cfg.clone(),
+            message: e.to_string(),
+        })
     }
 
     /// Reads a model folder written by [`Model::save`], checking every tensor's shape

@@ -15,5 +15,5 @@ pub mod shell;
 mod sim;
 
 pub use device::{AdbDevice, AdbOptions};
-pub use run::explore_cli;
+pub use run::{AdbExtra, explore_cli, recorded_adb};
 pub use server::AdbServer;

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use sage_explore::{Device, Explorer, RunConfig, RunParts, SimRunSettings, files, save_run};
+use sage_explore::{
+    Checkpoint, Device, Explorer, RunConfig, RunParts, SimRunSettings, files, save_run,
+};
 use sage_graph::ScreenDeduper;
 use serde_json::{Value, json};
 
@@ -87,6 +89,38 @@ pub struct RunHooks<'a> {
     pub progress: &'a (dyn Fn(&str, u64) + Sync),
     /// The judge and annotator of each device's run.
     pub parts: &'a PartsFactory<'a>,
+    /// The checkpoint to continue from (a run on one device only).
+    pub resume: Option<&'a Checkpoint>,
+}
+
+/// What an ADB run keeps in `checkpoint.extra["adb"]`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct AdbExtra {
+    /// The device serial.
+    pub serial: String,
+    /// The app explored (`PKG` or `PKG/ACTIVITY`).
+    pub app: String,
+    /// Device notes so far.
+    #[serde(default)]
+    pub notes: Vec<String>,
+    /// The run's settings (for `--resume`; missing in checkpoints of older builds).
+    #[serde(default)]
+    pub settings: Option<SimRunSettings>,
+}
+
+/// The ADB record of a checkpoint: `None` for a simulated run's.
+///
+/// # Errors
+/// When `extra.adb` is there but malformed or without settings.
+pub fn recorded_adb(cp: &Checkpoint) -> anyhow::Result<Option<(AdbExtra, SimRunSettings)>> {
+    let Some(v) = cp.extra.get("adb") else {
+        return Ok(None);
+    };
+    let adb: AdbExtra = serde_json::from_value(v.clone()).context("checkpoint field extra.adb")?;
+    let settings = adb.settings.clone().context(
+        "checkpoint field extra.adb.settings: missing (written by an older build, which did not record its settings); start a new run",
+    )?;
+    Ok(Some((adb, settings)))
 }
 
 #[cfg(test)]
@@ -96,6 +130,7 @@ impl RunHooks<'_> {
         RunHooks {
             progress: &|_, _| {},
             parts: &|_| Ok(RunParts::default()),
+            resume: None,
         }
     }
 }
@@ -118,46 +153,51 @@ pub fn explore_one(
     };
     let mut dev = AdbDevice::open(server.clone(), serial, app, options)
         .with_context(|| format!("opening adb:{serial}"))?;
-    let mut rc = RunConfig::with_budget(settings.steps);
-    if settings.screenshots {
-        rc.screenshot_dir = Some(out.join(files::SCREENS));
-    }
     let size = dev.screen_size();
     // The same dedup rule as a simulated run's, so that the two compare exactly.
     let parts = (hooks.parts)(dev.app_package())?;
     let (config, judge) = settings.dedup_with(parts.judge)?;
     let annotator = settings.annotator_with(parts.annotator)?;
-    let mut ex = Explorer::new(
-        settings.policy,
-        settings.seed,
-        dev.app_package(),
-        rc,
-        settings.budgets,
-        annotator,
-        ScreenDeduper::new(config, judge),
-        size,
-    )?;
+    let shots = settings.screenshots.then(|| out.join(files::SCREENS));
     let mut notes: Vec<String> = Vec::new();
+    let mut ex = if let Some(cp) = hooks.resume {
+        // A resumed run goes on where the checkpoint left it; the explorer restarts
+        // the app on the device (its position is unknown after the break).
+        let mut cp = cp.clone();
+        cp.session.config.screenshot_dir = shots;
+        if let Some(adb) = cp.extra.get("adb") {
+            if let Ok(before) = serde_json::from_value::<AdbExtra>(adb.clone()) {
+                notes = before.notes;
+            }
+        }
+        let graph = cp.graph.to_graph();
+        let dedup = ScreenDeduper::from_graph(&graph, config, judge, Some(out));
+        Explorer::resume(&cp, settings.steps, annotator, dedup, size)?
+    } else {
+        let mut rc = RunConfig::with_budget(settings.steps);
+        rc.screenshot_dir = shots;
+        Explorer::new(
+            settings.policy,
+            settings.seed,
+            dev.app_package(),
+            rc,
+            settings.budgets,
+            annotator,
+            ScreenDeduper::new(config, judge),
+            size,
+        )?
+    };
     let every = settings.checkpoint_every.filter(|n| *n > 0);
-    let extra = |notes: &[String]| json!({ "cli": cli, "adb": { "serial": serial, "app": app, "notes": notes } });
+    let extra = |notes: &[String]| json!({ "cli": cli, "adb": { "serial": serial, "app": app, "notes": notes, "settings": settings } });
     loop {
         let more = match ex.step(&mut dev) {
             Ok(more) => more,
             Err(e) => {
                 // A fatal device error (gone, never dumps): keep what the run found, with
-                // a checkpoint, and fail (a non-zero exit), not a normal end.
+                // a checkpoint to resume from, and fail (a non-zero exit), not a normal end.
                 notes.extend(dev.take_notes());
-                let saved = save_run(out, &ex, extra(&notes));
-                let kept = match saved {
-                    Ok(()) => format!(
-                        "the run so far ({} steps) is saved in {} (checkpoint.json, graph.json)",
-                        ex.session().steps(),
-                        out.display()
-                    ),
-                    Err(s) => format!("the run so far could not be saved: {s:#}"),
-                };
-                return Err(anyhow::Error::new(e)
-                    .context(format!("exploring on adb:{serial} stopped; {kept}")));
+                let e = sage_explore::stopped(out, &ex, extra(&notes), e);
+                return Err(anyhow::Error::new(e).context(format!("exploring on adb:{serial}")));
             }
         };
         notes.extend(dev.take_notes());
@@ -219,6 +259,12 @@ pub fn explore_adb(
             bail!("--device adb:{s} given twice");
         }
     }
+    if hooks.resume.is_some() && serials.len() != 1 {
+        bail!(
+            "--resume continues the run of one device (each device of a run on several has its own folder, OUT/SERIAL, to resume); got {} devices",
+            serials.len()
+        );
+    }
     let server = AdbServer::from_env();
     let several = serials.len() > 1;
     let results: Vec<anyhow::Result<DeviceRun>> = std::thread::scope(|scope| {
@@ -268,6 +314,7 @@ pub fn explore_cli(
     out: &Path,
     json_out: bool,
     parts: &PartsFactory<'_>,
+    resume: Option<&Checkpoint>,
 ) -> anyhow::Result<crate::util::Outcome> {
     if apps.is_empty() {
         bail!("--device adb:SERIAL needs --app PKG[/ACTIVITY]");
@@ -296,6 +343,7 @@ pub fn explore_cli(
     let hooks = RunHooks {
         progress: &tick,
         parts,
+        resume,
     };
     let runs = explore_adb(devices, apps, settings, out, &cli, &hooks)?;
     bar.finish_and_clear();

@@ -295,7 +295,10 @@ pub fn run_demo_tracked(
             text.push_str(&serde_json::to_string(p)?);
             text.push('\n');
         }
-        std::fs::write(eval_dir.join(format!("{}.jsonl", agent.as_str())), text)?;
+        sage_graph::write_atomic(
+            &eval_dir.join(format!("{}.jsonl", agent.as_str())),
+            text.as_bytes(),
+        )?;
         let scored = score(&samples, &preds, sage_eval::MatcherPreset::AndroidControl)?;
         let report = OfflineReport::new(agent.as_str(), &scored, &boot);
         report.write_dir(&eval_dir.join(agent.as_str()))?;
@@ -388,7 +391,7 @@ pub fn run_demo_tracked(
     summary.seconds = start.elapsed().as_secs_f64();
     reached.stage = "done";
     let md = summary.to_markdown();
-    std::fs::write(out.join("report.md"), md)
+    sage_graph::write_atomic(&out.join("report.md"), md.as_bytes())
         .with_context(|| format!("writing {}", out.join("report.md").display()))?;
     Ok(summary)
 }
@@ -504,7 +507,8 @@ fn explore_one(
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+    sage_graph::write_atomic(path, (text + "\n").as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 fn write_plots(out: &Path, s: &Summary) -> anyhow::Result<()> {
@@ -526,7 +530,7 @@ fn write_plots(out: &Path, s: &Summary) -> anyhow::Result<()> {
             "unique screens after dedup",
             &series,
         );
-        std::fs::write(dir.join(format!("exploration_{app}.svg")), svg)?;
+        sage_graph::write_atomic(&dir.join(format!("exploration_{app}.svg")), svg.as_bytes())?;
     }
     let groups: Vec<String> = COLUMN_TITLES.iter().map(|c| (*c).to_string()).collect();
     let series: Vec<BarSeries> = s
@@ -548,6 +552,6 @@ fn write_plots(out: &Path, s: &Summary) -> anyhow::Result<()> {
         &groups,
         &series,
     );
-    std::fs::write(dir.join("delta.svg"), svg)?;
+    sage_graph::write_atomic(&dir.join("delta.svg"), svg.as_bytes())?;
     Ok(())
 }

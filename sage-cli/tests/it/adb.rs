@@ -78,6 +78,10 @@ struct Served {
 
 impl Served {
     fn start(app: &str, seed: u64) -> Self {
+        Self::start_on(app, seed, 0)
+    }
+
+    fn start_on(app: &str, seed: u64, port: u16) -> Self {
         let mut child = Command::new(SAGE)
             .args([
                 "sim",
@@ -85,7 +89,7 @@ impl Served {
                 "--app",
                 app,
                 "--port",
-                "0",
+                &port.to_string(),
                 "--seed",
                 &seed.to_string(),
             ])
@@ -271,4 +275,96 @@ fn bad_device_usage_is_reported() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("installed package"));
+}
+
+// Issue 20: the device of an ADB run dies mid-run (the served simulator is killed): the
+// run stops with a fatal error and a checkpoint, and once the device is back the run
+// is resumed from it to its new total.
+#[test]
+fn a_run_whose_device_is_killed_stops_with_a_checkpoint_and_is_resumed() {
+    if !have_adb() {
+        return;
+    }
+    let server = Server::start();
+    let dev = Served::start("sim:gen:7", 3);
+    let port: u16 = dev.serial.rsplit(':').next().unwrap().parse().unwrap();
+    let (serial, package) = (dev.serial.clone(), dev.package.clone());
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let device = format!("adb:{serial}");
+    let child = Command::new(SAGE)
+        .args([
+            "explore",
+            "--device",
+            &device,
+            "--app",
+            &package,
+            "--steps",
+            "100000",
+            "--seed",
+            "3",
+            "--checkpoint-every",
+            "20",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("ANDROID_ADB_SERVER_PORT", server.0.to_string())
+        .env_remove("ADB_SERVER_SOCKET")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !out.join("checkpoint.json").exists() {
+        assert!(
+            started.elapsed().as_secs() < 300,
+            "no checkpoint after 300 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    drop(dev); // SIGKILL: the device is gone
+    let killed = std::time::Instant::now();
+    let done = child.wait_with_output().unwrap();
+    let waited = killed.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert!(
+        !done.status.success(),
+        "a run whose device died exited 0: {stderr}"
+    );
+    assert!(
+        stderr.contains("is saved in") && stderr.contains("--resume"),
+        "{stderr}"
+    );
+    assert!(waited < 120.0, "the run took {waited:.1} s to give up");
+    let cp: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap())
+            .unwrap();
+    let steps = cp["session"]["stats"]["steps"].as_u64().unwrap();
+    let screens = cp["graph"]["screens"].as_array().unwrap().len();
+    assert!(steps >= 20 && steps < 100_000, "{steps} steps");
+    assert_eq!(cp["extra"]["adb"]["serial"], serial.as_str());
+
+    // The device comes back on the same port; the run goes on from its checkpoint.
+    let back = Served::start_on("sim:gen:7", 3, port);
+    let total = (steps + 60).to_string();
+    let json = sage(
+        &[
+            "explore",
+            "--resume",
+            out.to_str().unwrap(),
+            "--steps",
+            &total,
+            "--json",
+        ],
+        Some(server.0),
+    );
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["steps"].as_u64(), Some(steps + 60), "{json}");
+    assert!(
+        v["unique_screens"].as_u64().unwrap() >= screens as u64,
+        "{json}"
+    );
+    let g = sage_graph::UiGraph::load(&out.join("graph.json")).unwrap();
+    assert!(g.screen_count() >= screens);
+    drop(back);
 }

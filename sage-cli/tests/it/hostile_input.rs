@@ -279,3 +279,65 @@ fn an_output_equal_to_an_input_is_refused_and_the_input_kept() {
         );
     }
 }
+
+// Issue 20: `sage dataset build` into the folder of an earlier export removes the files
+// of that export it does not write again (here `train.json`/`test.json` after a switch
+// to JSON lines) and keeps yours; a non-empty folder it did not write is refused before
+// anything is read, and left as it was.
+#[test]
+fn a_dataset_built_again_into_its_folder_removes_its_stale_files_and_a_foreign_folder_is_refused() {
+    use crate::perturb_vlm::{p, priors, sage};
+    let d = tempfile::tempdir().unwrap();
+    let (priors, graph) = priors(d.path());
+    let perturbed = d.path().join("perturbed.jsonl");
+    sage(&[
+        "perturb",
+        p(&priors),
+        "--graph",
+        p(&graph),
+        "--seed",
+        "1",
+        "--out",
+        p(&perturbed),
+    ]);
+    let ds = d.path().join("ds");
+    let build = |format: &str, out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_sage"))
+            .args(["dataset", "build", "--perturbed", p(&perturbed), "--graph"])
+            .args([p(&graph), "--format", format, "--out", p(out)])
+            .output()
+            .unwrap()
+    };
+    assert!(build("sharegpt", &ds).status.success());
+    assert!(ds.join("train.json").exists());
+    std::fs::write(ds.join("notes.txt"), "mine").unwrap();
+    let o = build("swift", &ds);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("stale files"), "{err}");
+    assert!(ds.join("train.jsonl").exists() && ds.join("test.jsonl").exists());
+    assert!(
+        !ds.join("train.json").exists() && !ds.join("test.json").exists(),
+        "the stale files of the first export are still there"
+    );
+    assert_eq!(
+        std::fs::read_to_string(ds.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // A folder sage did not write.
+    let foreign = d.path().join("foreign");
+    std::fs::create_dir_all(&foreign).unwrap();
+    std::fs::write(foreign.join("train.json"), "precious").unwrap();
+    let o = build("sharegpt", &foreign);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("not empty") && err.contains("refusing"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(foreign.join("train.json")).unwrap(),
+        "precious"
+    );
+    assert_eq!(std::fs::read_dir(&foreign).unwrap().count(), 1);
+}

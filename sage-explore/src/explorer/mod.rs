@@ -43,7 +43,7 @@ pub use session::{
 };
 pub use simrun::{
     FALSE_MERGES_KEPT, Mark, RunParts, SimRunReport, SimRunSettings, explore_sim, explore_sim_with,
-    recorded_settings,
+    recorded_settings, stopped,
 };
 
 use sage_graph::ScreenDeduper;

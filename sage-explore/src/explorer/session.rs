@@ -654,7 +654,8 @@ impl Session {
                 let name = format!("s{}.png", self.graph.screen_count());
                 let path = dir.join(&name);
                 std::fs::create_dir_all(dir).map_err(|e| ExploreError::io(dir, e))?;
-                std::fs::write(&path, &b[..]).map_err(|e| ExploreError::io(&path, e))?;
+                // Written whole or not at all: a kill leaves no cut screenshot.
+                super::checkpoint::write_atomic(&path, &b[..])?;
                 (
                     Some(Screenshot::File(path)),
                     Some(format!("screens/{name}")),

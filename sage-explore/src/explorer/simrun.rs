@@ -240,6 +240,27 @@ impl SimRunSettings {
     }
 }
 
+/// The error of a run that stopped on `e`, after saving what it found into `dir`
+/// ([`ExploreError::Stopped`], or `e` with the saving error when the save failed too).
+pub fn stopped(
+    dir: &Path,
+    ex: &Explorer,
+    extra: serde_json::Value,
+    e: ExploreError,
+) -> ExploreError {
+    match save_run(dir, ex, extra) {
+        Ok(()) => ExploreError::Stopped {
+            steps: ex.session().steps(),
+            dir: dir.to_path_buf(),
+            error: Box::new(e),
+        },
+        Err(s) => ExploreError::Setting(format!(
+            "{e}; the run so far could not be saved in {}: {s}",
+            dir.display()
+        )),
+    }
+}
+
 /// The settings recorded in the checkpoint of a simulated run.
 pub fn recorded_settings(cp: &Checkpoint) -> ExploreResult<SimRunSettings> {
     let extra: SimExtra = serde_json::from_value(cp.extra.get("sim").cloned().unwrap_or_default())
@@ -347,7 +368,7 @@ pub fn explore_sim_with(
     };
     let mut churn = ChurnRecorder::default();
     loop {
-        let more = {
+        let step = {
             let mut tap = TruthTap {
                 inner: &mut dev,
                 log: &mut extra.truth,
@@ -356,7 +377,18 @@ pub fn explore_sim_with(
                 inner: &mut tap,
                 rec: &mut churn,
             };
-            ex.step_oracle(&mut ct)?
+            ex.step_oracle(&mut ct)
+        };
+        let more = match step {
+            Ok(more) => more,
+            Err(e) => {
+                // A fatal error (the device is gone, never dumps): keep what the run found
+                // with a checkpoint to resume from, as ADB runs do, and fail.
+                return Err(match out {
+                    Some(dir) => stopped(dir, &ex, snapshot(&extra, &dev), e),
+                    None => e,
+                });
+            }
         };
         let steps = ex.session().steps();
         for m in &settings.marks {

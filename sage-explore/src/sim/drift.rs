@@ -141,10 +141,7 @@ impl DriftLog {
     pub fn save(&self, path: &Path) -> ExploreResult<()> {
         let mut t = self.to_json();
         t.push('\n');
-        std::fs::write(path, t).map_err(|source| ExploreError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+        crate::explorer::write_atomic(path, t.as_bytes())
     }
 
     /// Parses a log; `origin` names the input in errors.

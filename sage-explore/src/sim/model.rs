@@ -587,10 +587,7 @@ impl SimApp {
     pub fn save(&self, path: &Path) -> ExploreResult<()> {
         let mut text = self.to_json();
         text.push('\n');
-        std::fs::write(path, text).map_err(|source| ExploreError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+        crate::explorer::write_atomic(path, text.as_bytes())
     }
 
     /// Index of the screen with id `id`.

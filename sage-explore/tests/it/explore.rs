@@ -627,3 +627,68 @@ fn a_device_that_is_gone_or_never_dumps_ends_the_run_with_a_fatal_error() {
         assert!(s.steps() < 100, "{} steps spent", s.steps());
     }
 }
+
+// Issue 20: a simulated run that stops on a fatal error (here its device stops dumping
+// after 100 good steps) saves what it found, with a checkpoint, and can be resumed.
+#[test]
+fn a_simulated_run_stopped_by_a_fatal_error_saves_a_checkpoint_to_resume_from() {
+    let a = app(8);
+    let d = tempfile::tempdir().unwrap();
+    let s = SimRunSettings::new(Policy::Sage, 3, 100);
+    explore_sim(
+        Arc::clone(&a),
+        &s,
+        Some(d.path()),
+        None,
+        &json!({}),
+        &mut |_| {},
+    )
+    .unwrap();
+    let good = check_run_folder(d.path());
+    let mut broken = sage_explore::recorded_settings(&good).unwrap();
+    broken.steps = 3000;
+    broken.faults = FaultConfig::parse("dump-fail=1").unwrap();
+    let err = explore_sim(
+        Arc::clone(&a),
+        &broken,
+        Some(d.path()),
+        Some(&good),
+        &json!({}),
+        &mut |_| {},
+    )
+    .err()
+    .expect("a device that never dumps ends the run with an error");
+    assert!(
+        matches!(&err, sage_explore::ExploreError::Stopped { dir, .. } if dir == d.path()),
+        "{err}"
+    );
+    let msg = err.to_string();
+    assert!(
+        msg.contains("in a row failed") && msg.contains("--resume"),
+        "{msg}"
+    );
+    let saved = check_run_folder(d.path());
+    assert!(
+        saved.session.events.len() > good.session.events.len(),
+        "the checkpoint was not saved when the run stopped"
+    );
+    assert!(saved.session.stats.steps >= good.session.stats.steps);
+    assert!(saved.session.stats.steps < 3000);
+    assert_eq!(saved.graph.screens.len(), good.graph.screens.len());
+    // The device is fixed: the run goes on from the checkpoint saved at the stop.
+    let mut fixed = sage_explore::recorded_settings(&saved).unwrap();
+    fixed.faults = FaultConfig::none();
+    fixed.steps = 300;
+    let (_, r) = explore_sim(
+        Arc::clone(&a),
+        &fixed,
+        Some(d.path()),
+        Some(&saved),
+        &json!({}),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(r.steps, 300);
+    assert!(r.unique_screens as usize > good.graph.screens.len());
+    check_run_folder(d.path());
+}

@@ -222,6 +222,33 @@ fn folder_walks_follow_no_link_loop_and_visit_each_file_once() {
     assert_eq!(files.len(), 1, "{files:?}");
 }
 
+// Case 7, held out: a link among the dumps to a folder outside (`/`, or any other)
+// is not entered: the walk stays in the folder it was given (it would otherwise read
+// every `*.xml` file of the machine).
+#[test]
+fn folder_walks_never_enter_a_linked_folder_outside_the_root() {
+    let d = tempfile::tempdir().unwrap();
+    let root = d.path().join("dumps");
+    let outside = d.path().join("elsewhere");
+    std::fs::create_dir_all(root.join("sub")).unwrap();
+    std::fs::create_dir_all(&outside).unwrap();
+    std::fs::write(root.join("ok.xml"), XML).unwrap();
+    std::fs::write(outside.join("secret.xml"), XML2).unwrap();
+    std::os::unix::fs::symlink(&outside, root.join("out")).unwrap();
+    std::os::unix::fs::symlink("../../elsewhere", root.join("sub/deeper")).unwrap();
+    // A link to a folder inside is still followed.
+    std::os::unix::fs::symlink("sub", root.join("inside")).unwrap();
+    std::fs::write(root.join("sub/b.xml"), XML2).unwrap();
+    let files = walk_files(&root, &is_xml).unwrap();
+    assert!(
+        files
+            .iter()
+            .all(|f| !f.to_string_lossy().contains("secret")),
+        "{files:?}"
+    );
+    assert_eq!(files.len(), 2, "{files:?}");
+}
+
 // Case 13: a huge screenshot in an HTML export is linked, not embedded.
 #[test]
 fn a_huge_screenshot_is_linked_from_the_html_not_embedded() {
