@@ -27,11 +27,16 @@
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-CACHE=${SAGE_FW_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/sage-frameworks}
+CACHE=${SAGE_FW_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/sage/frameworks}
 WORK=${SAGE_FW_WORK:-$(mktemp -d -t sage-fw.XXXXXX)}
 PY=${PYTHON:-python3}
 LF_VERSION=${LLAMAFACTORY_VERSION:-0.9.5}
 SWIFT_VERSION=${MS_SWIFT_VERSION:-4.6.0}
+# One torch for both frameworks (ms-swift 4.6 needs torch < 2.16; torchaudio, which
+# LLaMA-Factory requires, is published up to 2.11).
+TORCH_VERSION=${TORCH_VERSION:-2.11.0}
+TORCHVISION_VERSION=${TORCHVISION_VERSION:-0.26.0}
+TORCHAUDIO_VERSION=${TORCHAUDIO_VERSION:-2.11.0}
 PIP_EXTRA=${PIP_EXTRA:-}
 FIXTURES=$ROOT/../shared/fixtures
 mkdir -p "$CACHE" "$WORK"
@@ -41,8 +46,13 @@ log() { printf '[check-frameworks] %s\n' "$*" >&2; }
 log "building sage"
 (cd "$ROOT" && cargo build -q -p sage-cli)
 SAGE=$ROOT/target/debug/sage
-log "simulated app, priors and perturbations (sage demo) into $WORK/demo"
-"$SAGE" demo --out "$WORK/demo" --seed 1 --steps 300 --tasks 4 --bootstrap 50 >/dev/null
+if [ -f "$WORK/demo/perturbed.jsonl" ]; then
+  log "reusing the simulated app's priors and perturbations in $WORK/demo"
+else
+  log "simulated app, priors and perturbations (sage demo) into $WORK/demo"
+  "$SAGE" demo --out "$WORK/demo" --seed 1 --steps 300 --tasks 4 --bootstrap 50 >/dev/null
+fi
+rm -rf "$WORK/exports"
 # The tool formats this binary offers, read from its --help ("[possible values: a, b]").
 TOOL_FORMATS=$("$SAGE" dataset build --help | grep -A12 -- '--tool-format' \
   | sed -n 's/.*possible values: \(.*\)\]/\1/p' | head -1 | tr -d ,)
@@ -78,23 +88,40 @@ fi
 log "${#EXPORTS[@]} exports under $WORK/exports"
 
 # ---------------------------------------------------------------- environments
-venv() { # dir, marker, pip arguments...
-  local dir=$1 marker=$2; shift 2
-  if [ ! -f "$dir/.sage-$marker" ]; then
+# torch (the large CUDA build from PyPI) is installed once, into a base environment; each
+# framework's environment sees it through a .pth file that appends the base's
+# site-packages to sys.path (after its own, so a framework's own pins win), and pip is
+# held to the base's torch by a constraints file, so it never downloads torch again.
+venv_python() { "$1/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])'; }
+BASE=$CACHE/torch-$TORCH_VERSION
+if [ ! -f "$BASE/.sage-ok" ]; then
+  log "installing torch $TORCH_VERSION, torchvision $TORCHVISION_VERSION, torchaudio $TORCHAUDIO_VERSION into $BASE"
+  rm -rf "$BASE"
+  "$PY" -m venv "$BASE"
+  # shellcheck disable=SC2086
+  "$BASE/bin/pip" install -q --no-cache-dir $PIP_EXTRA "torch==$TORCH_VERSION" \
+    "torchvision==$TORCHVISION_VERSION" "torchaudio==$TORCHAUDIO_VERSION"
+  touch "$BASE/.sage-ok"
+fi
+CONSTRAINTS=$CACHE/torch-$TORCH_VERSION.constraints
+printf 'torch==%s\ntorchvision==%s\ntorchaudio==%s\n' "$TORCH_VERSION" "$TORCHVISION_VERSION" \
+  "$TORCHAUDIO_VERSION" >"$CONSTRAINTS"
+venv() { # dir, pip arguments...
+  local dir=$1; shift
+  if [ ! -f "$dir/.sage-ok" ]; then
     log "installing into $dir: $*"
     rm -rf "$dir"
     "$PY" -m venv "$dir"
+    venv_python "$BASE" >"$(venv_python "$dir")/sage-torch-base.pth"
     # shellcheck disable=SC2086
-    "$dir/bin/pip" install -q --upgrade pip $PIP_EXTRA
-    # shellcheck disable=SC2086
-    "$dir/bin/pip" install -q $PIP_EXTRA "$@"
-    touch "$dir/.sage-$marker"
+    "$dir/bin/pip" install -q --no-cache-dir $PIP_EXTRA -c "$CONSTRAINTS" "$@"
+    touch "$dir/.sage-ok"
   fi
 }
-LF=$CACHE/llamafactory-$LF_VERSION
-SW=$CACHE/ms-swift-$SWIFT_VERSION
-venv "$LF" ok "llamafactory==$LF_VERSION" torchvision
-venv "$SW" ok "ms-swift==$SWIFT_VERSION" "torch<2.16" torchvision qwen_vl_utils
+LF=$CACHE/llamafactory-$LF_VERSION-torch-$TORCH_VERSION
+SW=$CACHE/ms-swift-$SWIFT_VERSION-torch-$TORCH_VERSION
+venv "$LF" "llamafactory==$LF_VERSION" torchvision
+venv "$SW" "ms-swift==$SWIFT_VERSION" "torch<2.16" torchvision qwen_vl_utils
 
 # ---------------------------------------------------------------- tiny model
 MODEL=$CACHE/tiny-qwen2.5-vl
@@ -106,7 +133,7 @@ from tokenizers import Tokenizer, decoders, models, pre_tokenizers
 from tokenizers.normalizers import NFC
 from transformers import (AutoTokenizer, PreTrainedTokenizerFast, Qwen2_5_VLConfig,
                           Qwen2_5_VLForConditionalGeneration, Qwen2_5_VLProcessor,
-                          Qwen2VLImageProcessor)
+                          Qwen2VLImageProcessor, Qwen2VLVideoProcessor)
 import torch
 out = sys.argv[1]
 # Qwen2.5's special tokens at Qwen2.5's ids (ms-swift's Qwen2VLTemplate hard-codes
@@ -140,6 +167,7 @@ fast = PreTrainedTokenizerFast(tokenizer_object=tok, eos_token="<|im_end|>",
                                chat_template=chat_template)
 image_processor = Qwen2VLImageProcessor(min_pixels=3136, max_pixels=12845056)
 processor = Qwen2_5_VLProcessor(image_processor=image_processor, tokenizer=fast,
+                                video_processor=Qwen2VLVideoProcessor(),
                                 chat_template=chat_template)
 cfg = Qwen2_5_VLConfig(
     vocab_size=151936, hidden_size=64, intermediate_size=128, num_hidden_layers=2,
@@ -173,32 +201,37 @@ def records(path):
         if path.endswith(".jsonl"):
             return [json.loads(l) for l in f if l.strip()]
         return json.load(f)
+def calls(rec):
+    """Every tool call of a record: <tool_call> blocks of assistant and function_call
+    turns (text, qwen, LLaMA-Factory's framework form), and tool_call turns' JSON
+    (ms-swift's framework form)."""
+    out = []
+    for m in rec["messages"]:
+        if not isinstance(m["content"], str):
+            continue
+        if m["role"] in ("assistant", "function_call"):
+            for part in m["content"].split("<tool_call>")[1:]:
+                out.append(json.loads(part.split("</tool_call>")[0]))
+        elif m["role"] == "tool_call":
+            out.append(json.loads(m["content"]))
+    return out
 def check_targets(rec, size):
-    """Absolute targets inside the image the framework feeds the model."""
+    """Absolute targets outside the image the framework feeds the model; a record
+    without exactly one call counts as off too."""
+    found = calls(rec)
+    if len(found) != 1:
+        return 1
     if rec["meta"]["coords"] != "abs":
         return 0
     w, h = size
     bad = 0
-    text = rec["messages"][-1]["content"] if isinstance(rec["messages"][-1]["content"], str) else ""
-    for part in text.split("<tool_call>")[1:]:
-        call = json.loads(part.split("</tool_call>")[0])
-        args = call.get("arguments", {})
-        if isinstance(args, str):
-            args = json.loads(args)
-        for k in ("coordinate", "coordinate2"):
-            if k in args:
-                x, y = args[k]
-                bad += not (0 <= x < w and 0 <= y < h)
-    for m in rec["messages"]:  # framework tool format: the call is a function_call turn
-        if m["role"] in ("function_call", "tool_call"):
-            call = json.loads(m["content"])
-            args = call.get("arguments", {})
-            if isinstance(args, str):
-                args = json.loads(args)
-            for k in ("coordinate", "coordinate2"):
-                if k in args:
-                    x, y = args[k]
-                    bad += not (0 <= x < w and 0 <= y < h)
+    args = found[0].get("arguments", {})
+    if isinstance(args, str):
+        args = json.loads(args)
+    for k in ("coordinate", "coordinate2"):
+        if k in args:
+            x, y = args[k]
+            bad += not (0 <= x < w and 0 <= y < h)
     return bad
 PY
 
@@ -211,8 +244,13 @@ from llamafactory.hparams import get_train_args
 from llamafactory.model import load_tokenizer
 from llamafactory.data import get_template_and_fix_tokenizer, get_dataset
 model, exports = sys.argv[1], sys.argv[3:]
-total = loaded = bad_size = bad_target = 0
+total = loaded = bad_size = bad_target = n_exports = 0
 for d in exports:
+    # An export is for LLaMA-Factory when it carries its recipe (all but --tool-format
+    # framework --format swift, whose tool_call turns are ms-swift's).
+    if not os.path.exists(f"{d}/llamafactory_sft.yaml"):
+        continue
+    n_exports += 1
     ext = "jsonl" if os.path.exists(f"{d}/train.jsonl") else "json"
     for split in ("sage_train", "sage_test"):
         recs = records(f"{d}/{split[5:]}.{ext}")
@@ -232,20 +270,25 @@ for d in exports:
         # The image LLaMA-Factory feeds: its plugin's _preprocess_image, then the processor.
         plugin = template.mm_plugin
         proc = tm["processor"]
+        sizes = {}  # an image's size depends on the image alone: once per file
         for r in recs:
             if not r["images"]:
                 continue
-            img = plugin._regularize_images([os.path.join(d, r["images"][0])], processor=proc,
-                                            image_max_pixels=model_args.image_max_pixels,
-                                            image_min_pixels=model_args.image_min_pixels)["images"][0]
-            grid = proc.image_processor(images=[img], return_tensors="pt")["image_grid_thw"][0]
-            size = (int(grid[2]) * 14, int(grid[1]) * 14)
+            path = os.path.join(d, r["images"][0])
+            if path not in sizes:
+                img = plugin._regularize_images([path], processor=proc,
+                                                image_max_pixels=model_args.image_max_pixels,
+                                                image_min_pixels=model_args.image_min_pixels)["images"][0]
+                grid = proc.image_processor(images=[img], return_tensors="pt")["image_grid_thw"][0]
+                sizes[path] = (int(grid[2]) * 14, int(grid[1]) * 14)
+            size = sizes[path]
             meta = (r["meta"]["image_width"], r["meta"]["image_height"])
             if not d.endswith("original"):
                 bad_size += size != meta
             bad_target += check_targets(r, size) if not d.endswith("original") else 0
         print(f"{d} {split} records={len(recs)} loaded={n}", file=sys.stderr)
-print(json.dumps({"records": total, "loaded": loaded, "bad_size": bad_size, "bad_target": bad_target}))
+print(json.dumps({"exports": n_exports, "records": total, "loaded": loaded,
+                  "bad_size": bad_size, "bad_target": bad_target}))
 PY
 
 log "ms-swift $SWIFT_VERSION: loading every record"
@@ -256,8 +299,13 @@ from check_images import records, check_targets
 from swift import get_processor, get_template, load_dataset
 model, exports = sys.argv[1], sys.argv[3:]
 processor = get_processor(model, model_type="qwen2_5_vl")
-total = loaded = bad_size = bad_target = 0
+total = loaded = bad_size = bad_target = n_exports = 0
 for d in exports:
+    # An export is for ms-swift when it carries its recipe (all but --tool-format
+    # framework --format sharegpt, whose function_call turns are LLaMA-Factory's).
+    if not os.path.exists(f"{d}/swift_sft.sh"):
+        continue
+    n_exports += 1
     os.environ["ROOT_IMAGE_DIR"] = d
     ext = "jsonl" if os.path.exists(f"{d}/train.jsonl") else "json"
     agent = "hermes" if "toolframework" in d else None
@@ -281,45 +329,64 @@ for d in exports:
                 bad_target += check_targets(rec, size)
         total += len(recs); loaded += min(ok, len(ds))
         print(f"{d} {split} records={len(recs)} loaded={len(ds)} encoded={ok}", file=sys.stderr)
-print(json.dumps({"records": total, "loaded": loaded, "bad_size": bad_size, "bad_target": bad_target}))
+print(json.dumps({"exports": n_exports, "records": total, "loaded": loaded,
+                  "bad_size": bad_size, "bad_target": bad_target}))
 PY
 
 # ---------------------------------------------------------------- two training steps
-TRAINED_LF=0 TRAINED_SW=0 TRAIN_RUNS=0
+# Each recipe as the export writes it; the overrides appended on the command line (both
+# tools let later arguments win) only swap the placeholder model for the tiny one and
+# make it CPU-sized: max_steps 2, float32 (no bf16 on this CPU), batch 1 without
+# accumulation, no saving and no evaluation, one preprocessing worker, a fresh output
+# folder. LLaMA-Factory's recipe runs from its export folder (dataset_dir: .), ms-swift's
+# from / so that only ROOT_IMAGE_DIR, which the script sets, can find the images.
+TRAINED_LF=0 TRAINED_SW=0 RUNS_LF=0 RUNS_SW=0
+train_lf() {
+  local d=$1
+  RUNS_LF=$((RUNS_LF + 1))
+  log "LLaMA-Factory: two steps of $d/llamafactory_sft.yaml"
+  if (cd "$d" && CUDA_VISIBLE_DEVICES="" "$LF/bin/llamafactory-cli" train llamafactory_sft.yaml \
+        model_name_or_path="$MODEL" max_steps=2 bf16=false cutoff_len=16384 \
+        per_device_train_batch_size=1 gradient_accumulation_steps=1 save_strategy=no \
+        eval_strategy=no preprocessing_num_workers=1 output_dir="$d/.lf-train" \
+        >"$d/.lf-train.log" 2>&1); then
+    TRAINED_LF=$((TRAINED_LF + 1))
+  else
+    log "LLaMA-Factory training failed: $d/.lf-train.log"
+  fi
+}
+train_swift() {
+  local d=$1
+  RUNS_SW=$((RUNS_SW + 1))
+  log "ms-swift: two steps of $d/swift_sft.sh"
+  if (cd / && CUDA_VISIBLE_DEVICES="" PATH="$SW/bin:$PATH" MODEL="$MODEL" sh "$d/swift_sft.sh" \
+        --model_type qwen2_5_vl --template qwen2_5_vl --max_steps 2 --torch_dtype float32 \
+        --gradient_accumulation_steps 1 --save_strategy no --eval_strategy no \
+        --max_length 16384 --dataset_num_proc 1 --output_dir "$d/.swift-train" \
+        >"$d/.swift-train.log" 2>&1); then
+    TRAINED_SW=$((TRAINED_SW + 1))
+  else
+    log "ms-swift training failed: $d/.swift-train.log"
+  fi
+}
 if [ -z "${SAGE_FW_SKIP_TRAIN:-}" ]; then
-  for d in "$WORK/exports/fullcot-abs-sharegpt" "$WORK/exports/direct-abs-swift"; do
-    TRAIN_RUNS=$((TRAIN_RUNS + 1))
-    log "LLaMA-Factory: two steps of $d/llamafactory_sft.yaml"
-    if (cd "$d" && "$LF/bin/llamafactory-cli" train llamafactory_sft.yaml \
-          model_name_or_path="$MODEL" max_steps=2 bf16=false cutoff_len=16384 \
-          per_device_train_batch_size=1 gradient_accumulation_steps=1 save_strategy=no \
-          eval_strategy=no preprocessing_num_workers=1 output_dir="$d/.lf-train" \
-          >"$d/.lf-train.log" 2>&1); then
-      TRAINED_LF=$((TRAINED_LF + 1))
-    else
-      log "LLaMA-Factory training failed: $d/.lf-train.log"
-    fi
-    log "ms-swift: two steps of $d/swift_sft.sh"
-    if (cd / && PATH="$SW/bin:$PATH" MODEL="$MODEL" sh "$d/swift_sft.sh" \
-          --model_type qwen2_5_vl --template qwen2_5_vl --max_steps 2 --torch_dtype float32 \
-          --gradient_accumulation_steps 1 --save_strategy no --eval_strategy no \
-          --max_length 16384 --dataset_num_proc 1 --output_dir "$d/.swift-train" \
-          >"$d/.swift-train.log" 2>&1); then
-      TRAINED_SW=$((TRAINED_SW + 1))
-    else
-      log "ms-swift training failed: $d/.swift-train.log"
-    fi
+  for d in "$WORK/exports/fullcot-abs-sharegpt" "$WORK/exports/direct-abs-swift" \
+           "$WORK/exports/fullcot-abs-toolqwen" "$WORK/exports/fullcot-abs-toolframework" \
+           "$WORK/exports/fullcot-abs-toolframework-swift"; do
+    [ -d "$d" ] || continue
+    [ -f "$d/llamafactory_sft.yaml" ] && train_lf "$d"
+    [ -f "$d/swift_sft.sh" ] && train_swift "$d"
   done
 fi
 
 # ---------------------------------------------------------------- summary
 field() { "$PY" -c "import json,sys; print(json.loads(open(sys.argv[1]).read().splitlines()[-1])[sys.argv[2]])" "$1" "$2"; }
-LR=$(field "$WORK/lf.txt" records) LL=$(field "$WORK/lf.txt" loaded)
-SR=$(field "$WORK/swift.txt" records) SL=$(field "$WORK/swift.txt" loaded)
+LE=$(field "$WORK/lf.txt" exports) LR=$(field "$WORK/lf.txt" records) LL=$(field "$WORK/lf.txt" loaded)
+SE=$(field "$WORK/swift.txt" exports) SR=$(field "$WORK/swift.txt" records) SL=$(field "$WORK/swift.txt" loaded)
 BAD=$(( $(field "$WORK/lf.txt" bad_size) + $(field "$WORK/lf.txt" bad_target) \
       + $(field "$WORK/swift.txt" bad_size) + $(field "$WORK/swift.txt" bad_target) ))
-echo "check-frameworks: ${#EXPORTS[@]} exports; LLaMA-Factory $LF_VERSION loaded $LL/$LR records," \
-  "ms-swift $SWIFT_VERSION $SL/$SR; images or targets off: $BAD;" \
-  "two-step training LLaMA-Factory $TRAINED_LF/$TRAIN_RUNS, ms-swift $TRAINED_SW/$TRAIN_RUNS"
-[ "$LL" = "$LR" ] && [ "$SL" = "$SR" ] && [ "$BAD" = 0 ] \
-  && [ "$TRAINED_LF" = "$TRAIN_RUNS" ] && [ "$TRAINED_SW" = "$TRAIN_RUNS" ]
+echo "check-frameworks: ${#EXPORTS[@]} exports; LLaMA-Factory $LF_VERSION loaded $LL/$LR records of $LE exports," \
+  "ms-swift $SWIFT_VERSION $SL/$SR of $SE; torch $TORCH_VERSION; images or targets off: $BAD;" \
+  "two-step training LLaMA-Factory $TRAINED_LF/$RUNS_LF, ms-swift $TRAINED_SW/$RUNS_SW"
+[ "$LL" = "$LR" ] && [ "$SL" = "$SR" ] && [ "$BAD" = 0 ] && [ "$LR" -gt 0 ] && [ "$SR" -gt 0 ] \
+  && [ "$TRAINED_LF" = "$RUNS_LF" ] && [ "$TRAINED_SW" = "$RUNS_SW" ]

@@ -29,6 +29,9 @@ enum DatasetCommand {
     /// Convert public AitZ (Android-in-the-Zoo) episodes into the same training and test sets.
     #[command(long_about = IMPORT_LONG)]
     ImportAitz(ImportArgs),
+    /// Convert public AndroidControl episodes (the smolagents record form) into the same sets.
+    #[command(long_about = IMPORT_ANDROIDCONTROL_LONG)]
+    ImportAndroidcontrol(ImportAndroidControlArgs),
 }
 
 const BUILD_LONG: &str =
@@ -80,6 +83,20 @@ searched recursively for such files.
 Example:
   sage dataset import-aitz --input ../shared/fixtures/datasets/aitz_coat --out ds-aitz --coords rel1000";
 
+const IMPORT_ANDROIDCONTROL_LONG: &str = "Convert public AndroidControl episodes into the \
+same training and test sets as `sage dataset build` (condition none only).
+
+The input is the record form of the smolagents/android-control conversion: one JSON object \
+per episode with episode_id, goal, screenshots_b64 (base64 images, one per action plus \
+optionally the final screen, which becomes the STOP sample) and actions (action_type click, \
+long_press, scroll, input_text, open_app, navigate_back, navigate_home, wait, with x, y, \
+direction, text, app_name). A file holds one object, a JSON array of them, or JSON lines; \
+PATH is such a file (.json, .jsonl) or a folder searched recursively. The form has no \
+accessibility tree: prompts list no elements, and taps target the recorded point.
+
+Example:
+  sage dataset import-androidcontrol --input episodes.jsonl --out ds-ac --coords rel1000";
+
 /// Output settings shared by both subcommands.
 #[derive(Debug, Args)]
 struct OutputArgs {
@@ -101,7 +118,10 @@ struct OutputArgs {
     /// How the tool and its calls are written: `text` (the default, the paper's form: the
     /// tool described in the system message, the call as text at the end of the answer)
     /// or `qwen` (Qwen's published mobile_use function-call format exactly: qwen-agent's
-    /// `# Tools` block with the screen size, calls as json.dumps writes them).
+    /// `# Tools` block with the screen size, calls as json.dumps writes them) or
+    /// `framework` (each framework's own tool columns: a `tools` column, and
+    /// LLaMA-Factory's `function_call` turn in ShareGPT files, ms-swift's `tool_call`
+    /// turn in `--format swift` files; each file then loads in its own framework only).
     #[arg(long, value_enum, default_value = "text")]
     tool_format: ToolFormatArg,
     /// Run seed (split and training draws).
@@ -175,6 +195,15 @@ struct ImportArgs {
     output: OutputArgs,
 }
 
+#[derive(Debug, Args)]
+struct ImportAndroidControlArgs {
+    /// AndroidControl episode file (.json, .jsonl) or folder; repeatable.
+    #[arg(long, value_name = "PATH", required = true)]
+    input: Vec<PathBuf>,
+    #[command(flatten)]
+    output: OutputArgs,
+}
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum VariantArg {
     Direct,
@@ -200,6 +229,7 @@ enum CoordsArg {
 enum ToolFormatArg {
     Text,
     Qwen,
+    Framework,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -236,6 +266,7 @@ fn config(o: &OutputArgs, weights: [f64; 6]) -> DatasetConfig {
         tool_format: match o.tool_format {
             ToolFormatArg::Text => sage_eval::ToolFormat::Text,
             ToolFormatArg::Qwen => sage_eval::ToolFormat::Qwen,
+            ToolFormatArg::Framework => sage_eval::ToolFormat::Framework,
         },
     }
 }
@@ -261,6 +292,7 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<Outcome> {
     match args.command {
         DatasetCommand::Build(a) => build(&a),
         DatasetCommand::ImportAitz(a) => import(&a),
+        DatasetCommand::ImportAndroidcontrol(a) => import_androidcontrol(&a),
     }
 }
 
@@ -352,6 +384,73 @@ fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
         builder.add_episode(import_aitz(f)?);
     }
     finish(builder, &a.output, model.as_ref(), start)
+}
+
+/// A folder removed when dropped (the decoded AndroidControl screenshots, which the
+/// export copies or resizes into `DIR/images/`).
+struct StagingDir(PathBuf);
+
+impl Drop for StagingDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn import_androidcontrol(a: &ImportAndroidControlArgs) -> anyhow::Result<Outcome> {
+    let cfg = config(&a.output, [1.0; 6]);
+    let model = teacher_model(&a.output)?;
+    let start = Instant::now();
+    let mut files = Vec::new();
+    for p in &a.input {
+        episode_files(p, &["json", "jsonl"], &mut files)?;
+    }
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no AndroidControl episode files (*.json, *.jsonl) under the given --input paths"
+    );
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let staging = StagingDir(std::env::temp_dir().join(format!(
+        "sage-androidcontrol-{}-{nanos}",
+        std::process::id()
+    )));
+    let mut builder = DatasetBuilder::new(cfg);
+    for (i, f) in files.iter().enumerate() {
+        for ep in sage_eval::import_androidcontrol(f, &staging.0.join(i.to_string()))? {
+            builder.add_episode(ep);
+        }
+    }
+    let out = finish(builder, &a.output, model.as_ref(), start);
+    drop(staging);
+    out
+}
+
+/// Files under `p` (itself when a file) whose extension is one of `exts`, sorted.
+fn episode_files(p: &Path, exts: &[&str], out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
+    if p.is_file() {
+        out.push(p.to_path_buf());
+        return Ok(());
+    }
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
+        .with_context(|| format!("reading {}", p.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    for e in entries {
+        let meta =
+            std::fs::symlink_metadata(&e).with_context(|| format!("reading {}", e.display()))?;
+        if meta.is_dir() {
+            episode_files(&e, exts, out)?;
+        } else if meta.is_file()
+            && e.extension()
+                .and_then(|x| x.to_str())
+                .is_some_and(|x| exts.contains(&x))
+        {
+            out.push(e);
+        }
+    }
+    Ok(())
 }
 
 fn finish(

@@ -52,8 +52,8 @@ pub use dataset::{
     DATASET_INFO_FILE, DEFAULT_MAX_PIXELS, Dataset, DatasetBuilder, DatasetConfig, DatasetResult,
     DatasetStats, ExportFormat, ImportedEpisode, ImportedStep, STATS_FORMAT_VERSION, ScreenAsset,
     SplitBy, SplitStats, StepAction, StepSample, ToolFormat, action_text, compute_stats,
-    import_aitz, read_inside, read_perturbed, resolve_inside, safe_relative, slug, smart_resize,
-    tool_call, write_dataset, write_records,
+    import_aitz, import_androidcontrol, read_inside, read_perturbed, resolve_inside, safe_relative,
+    slug, smart_resize, tool_call, write_dataset, write_records,
 };
 pub use error::{EvalError, Result};
 pub use matching::{
@@ -75,9 +75,9 @@ pub use plot::{BarSeries, Series, bar_chart, line_chart};
 pub use prompt::{
     ChatMessage, IMAGE_PLACEHOLDER, MAX_SCREEN_ELEMENTS, Prompt, PromptVariant, Response,
     assistant_message, build_prompt, clean_text, coordinate_statement, device_point_to_coords,
-    python_json, qwen_mobile_use_function, qwen_system_prompt, render_decision, render_response,
-    render_tool_call, render_tool_call_qwen, screen_digest, screen_digest_from_file,
-    strip_placeholders, system_prompt,
+    framework_system_prompt, framework_tools, python_json, qwen_mobile_use_function,
+    qwen_system_prompt, render_decision, render_response, render_tool_call, render_tool_call_qwen,
+    screen_digest, screen_digest_from_file, strip_placeholders, system_prompt, tool_call_json,
 };
 pub use report::{
     COLUMN_TITLES, Cell, CompareReport, CrossMatrix, MatrixMetric, OfflineReport,

@@ -445,20 +445,51 @@ pub fn qwen_mobile_use_function(width: u32, height: u32) -> String {
 /// breaks and the `# Tools` block with the `mobile_use` function for a `width` x `height`
 /// screen.
 pub fn qwen_system_prompt(variant: PromptVariant, width: u32, height: u32) -> String {
+    let mut s = framework_system_prompt(variant);
+    s.reserve(QWEN_MOBILE_USE.len() + 400);
+    s.push_str("\n\n");
+    s.push_str(QWEN_FN_CALL_HEAD);
+    s.push_str(&qwen_mobile_use_function(width, height));
+    s.push_str(QWEN_FN_CALL_TAIL);
+    s
+}
+
+/// The system message of `variant` for `--tool-format framework`: [`qwen_system_prompt`]
+/// without its `# Tools` block, which the framework's template appends from the record's
+/// `tools` column (LLaMA-Factory's `QWEN_TOOL_PROMPT`, ms-swift's hermes agent template,
+/// both with the two line breaks qwen-agent puts before it).
+pub fn framework_system_prompt(variant: PromptVariant) -> String {
     let text = system_prompt(variant);
     let instructions = text.strip_prefix(TOOL_DOC).unwrap_or(&text);
-    let mut s = String::with_capacity(instructions.len() + QWEN_MOBILE_USE.len() + 600);
+    let mut s = String::with_capacity(instructions.len() + 200);
     s.push_str(
         "You are a GUI agent operating an Android phone. At each step you see the current \
          screen and choose the next action towards the user's goal, by calling mobile_use \
          once.\n",
     );
     s.push_str(instructions);
-    s.push_str("\n\n");
-    s.push_str(QWEN_FN_CALL_HEAD);
-    s.push_str(&qwen_mobile_use_function(width, height));
-    s.push_str(QWEN_FN_CALL_TAIL);
     s
+}
+
+/// The `tools` column of `--tool-format framework`: a JSON list holding Qwen's
+/// `mobile_use` function for a `width` x `height` screen, as a string (LLaMA-Factory's
+/// `ToolFormatter` parses the column with `json.loads`; ms-swift accepts a string too).
+pub fn framework_tools(width: u32, height: u32) -> String {
+    format!("[{}]", qwen_mobile_use_function(width, height))
+}
+
+/// The call of `tool` as the JSON object of a `tool_call` turn (ms-swift), as Python's
+/// `json.dumps` writes it: `{"name": "mobile_use", "arguments": {...}}`.
+pub fn tool_call_json(tool: &ToolAction) -> String {
+    #[derive(Serialize)]
+    struct Call<'a> {
+        name: &'static str,
+        arguments: &'a ToolAction,
+    }
+    python_json(&Call {
+        name: "mobile_use",
+        arguments: tool,
+    })
 }
 
 /// serde_json formatting with Python `json.dumps`' default separators (`", "`, `": "`).
@@ -512,16 +543,7 @@ pub fn python_json<T: Serialize>(value: &T) -> String {
 /// `<tool_call>\n...\n</tool_call>`): `{"name": "mobile_use", "arguments": {"action":
 /// "click", "coordinate": [x, y]}}`.
 pub fn render_tool_call_qwen(tool: &ToolAction) -> String {
-    #[derive(Serialize)]
-    struct Call<'a> {
-        name: &'static str,
-        arguments: &'a ToolAction,
-    }
-    let call = python_json(&Call {
-        name: "mobile_use",
-        arguments: tool,
-    });
-    format!("<tool_call>\n{call}\n</tool_call>")
+    format!("<tool_call>\n{}\n</tool_call>", tool_call_json(tool))
 }
 
 /// The `Decision:` line of Full-CoT: `Decision: PARTIAL; trusted steps: [0, 2]`.

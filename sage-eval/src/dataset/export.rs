@@ -16,8 +16,9 @@ use super::{
     safe_relative,
 };
 use crate::prompt::{
-    ChatMessage, Response, assistant_message, build_prompt, qwen_system_prompt, render_response,
-    render_tool_call, render_tool_call_qwen,
+    ChatMessage, Response, assistant_message, build_prompt, framework_system_prompt,
+    framework_tools, qwen_system_prompt, render_response, render_tool_call, render_tool_call_qwen,
+    tool_call_json,
 };
 use crate::sample::{SAMPLE_FORMAT_VERSION, TestSample};
 use crate::teacher::{Teacher, TeacherContext};
@@ -112,6 +113,10 @@ pub fn compute_stats(ds: &Dataset) -> DatasetStats {
 struct Record<'a> {
     messages: &'a [ChatMessage],
     images: &'a [String],
+    /// `--tool-format framework`: the tool list (a JSON string), for the framework's
+    /// template to render.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tools: Option<&'a str>,
     meta: RecordMeta<'a>,
 }
 
@@ -158,6 +163,7 @@ fn teacher_thought(
 struct Rendered<'a> {
     sample: &'a StepSample,
     prompt: crate::prompt::Prompt,
+    tools: Option<String>,
     conditions: Vec<&'static str>,
 }
 
@@ -190,21 +196,56 @@ fn render_split<'a>(
                 tool: &s.truth.tool,
             },
         );
-        let answer = if ds.config.tool_format == ToolFormat::Qwen {
-            let screen = &s.input.screen;
-            if let Some(m) = prompt.messages.first_mut() {
-                m.content = qwen_system_prompt(variant, screen.width, screen.height);
+        let screen = &s.input.screen;
+        let text_call = render_tool_call(&s.truth.tool);
+        let head = answer
+            .strip_suffix(&text_call)
+            .unwrap_or(&answer)
+            .to_string();
+        let mut tools = None;
+        match ds.config.tool_format {
+            ToolFormat::Text => prompt.messages.push(assistant_message(answer)),
+            ToolFormat::Qwen => {
+                if let Some(m) = prompt.messages.first_mut() {
+                    m.content = qwen_system_prompt(variant, screen.width, screen.height);
+                }
+                let call = render_tool_call_qwen(&s.truth.tool);
+                prompt
+                    .messages
+                    .push(assistant_message(format!("{head}{call}")));
             }
-            let text_call = render_tool_call(&s.truth.tool);
-            let head = answer.strip_suffix(&text_call).unwrap_or(&answer);
-            format!("{head}{}", render_tool_call_qwen(&s.truth.tool))
-        } else {
-            answer
-        };
-        prompt.messages.push(assistant_message(answer));
+            ToolFormat::Framework => {
+                if let Some(m) = prompt.messages.first_mut() {
+                    m.content = framework_system_prompt(variant);
+                }
+                tools = Some(framework_tools(screen.width, screen.height));
+                if ds.config.format == ExportFormat::Sharegpt {
+                    // LLaMA-Factory: turns alternate (user, then assistant or
+                    // function_call), so the answer is one function_call turn; its
+                    // FunctionFormatter parses the <tool_call> block and keeps the text
+                    // before it.
+                    let call = render_tool_call_qwen(&s.truth.tool);
+                    prompt.messages.push(ChatMessage {
+                        role: "function_call".into(),
+                        content: format!("{head}{call}"),
+                    });
+                } else {
+                    // ms-swift: the lines, then the call's JSON, which its template turns
+                    // into a <tool_call> block and merges into the assistant turn.
+                    prompt.messages.push(assistant_message(head));
+                    prompt.messages.push(ChatMessage {
+                        role: "tool_call".into(),
+                        content: tool_call_json(&s.truth.tool),
+                    });
+                }
+            }
+        }
         if merge {
             let seen = by_step.entry((s.task.as_str(), s.step)).or_default();
-            if let Some(&i) = seen.iter().find(|&&i| out[i].prompt == prompt) {
+            if let Some(&i) = seen
+                .iter()
+                .find(|&&i| out[i].prompt == prompt && out[i].tools == tools)
+            {
                 out[i].conditions.push(s.condition);
                 continue;
             }
@@ -213,6 +254,7 @@ fn render_split<'a>(
         out.push(Rendered {
             sample: s,
             prompt,
+            tools,
             conditions: vec![s.condition],
         });
     }
@@ -246,6 +288,7 @@ fn write_split(
             &Record {
                 messages: &r.prompt.messages,
                 images: &r.prompt.images,
+                tools: r.tools.as_deref(),
                 meta: RecordMeta {
                     task: &r.sample.task,
                     step: r.sample.step,
@@ -397,8 +440,9 @@ pub fn write_dataset(
     finish(&path, w)?;
     // LLaMA-Factory reads JSON and JSON lines alike: the registry is written for both
     // formats, so that every export has a recipe for both frameworks.
-    let info = super::recipe::dataset_info(ds);
-    write_json(out, DATASET_INFO_FILE, &info)?;
+    if let Some(info) = super::recipe::dataset_info(ds) {
+        write_json(out, DATASET_INFO_FILE, &info)?;
+    }
     let mut stats = compute_stats(ds);
     stats.train.records = written[0];
     stats.test.records = written[1];

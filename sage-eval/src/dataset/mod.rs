@@ -6,6 +6,7 @@
 //! Start from [`DatasetBuilder`] (graphs + `perturbed.jsonl` records, and/or imported
 //! public episodes) to get a [`Dataset`], then [`write_dataset`] it to a folder.
 
+mod androidcontrol;
 mod build;
 pub(crate) mod error;
 mod export;
@@ -20,6 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use sage_perturb::DriftOperator;
 use serde::{Deserialize, Serialize};
 
+pub use androidcontrol::import_androidcontrol;
 pub use build::{DatasetBuilder, read_perturbed, smart_resize};
 pub(crate) use error as err;
 pub use error::DatasetResult;
@@ -91,14 +93,24 @@ pub enum ToolFormat {
     /// `# Tools` block with the `mobile_use` function (the screenshot's size in its
     /// description) in the system message, and the call as `json.dumps` writes it.
     Qwen,
+    /// Each framework's own tool columns: the `mobile_use` function in the record's
+    /// `tools` column (the framework's template renders it into the system message) and
+    /// the call in the framework's call turn. ShareGPT (LLaMA-Factory): the answer is a
+    /// `function_call` turn holding the Thought/Decision/Action lines then the
+    /// `<tool_call>` block (LLaMA-Factory's `FunctionFormatter` keeps the text around the
+    /// block). ms-swift JSON lines: an `assistant` turn with those lines, then a
+    /// `tool_call` turn holding the call's JSON (ms-swift merges the two into one answer).
+    /// Each file then loads in its own framework only.
+    Framework,
 }
 
 impl ToolFormat {
-    /// `text` or `qwen`.
+    /// `text`, `qwen` or `framework`.
     pub fn as_str(self) -> &'static str {
         match self {
             ToolFormat::Text => "text",
             ToolFormat::Qwen => "qwen",
+            ToolFormat::Framework => "framework",
         }
     }
 }

@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use super::export::DatasetStats;
-use super::{DEFAULT_MAX_PIXELS, Dataset};
+use super::{DEFAULT_MAX_PIXELS, Dataset, ExportFormat, ToolFormat};
 use crate::tool::CoordSystem;
 
 /// The model the recipes name: a placeholder the user edits.
@@ -47,11 +47,28 @@ fn image_budget(ds: &Dataset) -> u64 {
     })
 }
 
-/// `dataset_info.json`: LLaMA-Factory's registry of `sage_train` and `sage_test`.
-pub(crate) fn dataset_info(ds: &Dataset) -> serde_json::Value {
+/// Which frameworks load the export's files: both, except with `--tool-format
+/// framework`, whose ShareGPT files hold LLaMA-Factory's `function_call` turns and whose
+/// JSON lines hold ms-swift's `tool_call` turns. (LLaMA-Factory, ms-swift.)
+fn frameworks(ds: &Dataset) -> (bool, bool) {
+    match (ds.config.tool_format, ds.config.format) {
+        (ToolFormat::Framework, ExportFormat::Sharegpt) => (true, false),
+        (ToolFormat::Framework, ExportFormat::Swift) => (false, true),
+        _ => (true, true),
+    }
+}
+
+/// `dataset_info.json`: LLaMA-Factory's registry of `sage_train` and `sage_test`
+/// (`None` when LLaMA-Factory cannot read the export's files). With `--tool-format
+/// framework` it names the `tools` column and the `function_call` tag.
+pub(crate) fn dataset_info(ds: &Dataset) -> Option<serde_json::Value> {
+    if !frameworks(ds).0 {
+        return None;
+    }
     let ext = ds.config.format.extension();
+    let framework = ds.config.tool_format == ToolFormat::Framework;
     let entry = |file: String| {
-        serde_json::json!({
+        let mut e = serde_json::json!({
             "file_name": file,
             "formatting": "sharegpt",
             "columns": {"messages": "messages", "images": "images"},
@@ -62,12 +79,18 @@ pub(crate) fn dataset_info(ds: &Dataset) -> serde_json::Value {
                 "assistant_tag": "assistant",
                 "system_tag": "system"
             }
-        })
+        });
+        if framework {
+            e["columns"]["tools"] = "tools".into();
+            e["tags"]["function_tag"] = "function_call".into();
+            e["tags"]["observation_tag"] = "observation".into();
+        }
+        e
     };
-    serde_json::json!({
+    Some(serde_json::json!({
         "sage_train": entry(format!("train.{ext}")),
         "sage_test": entry(format!("test.{ext}")),
-    })
+    }))
 }
 
 /// The LLaMA-Factory training YAML (`llamafactory-cli train llamafactory_sft.yaml`, run
@@ -154,6 +177,13 @@ fn swift_script(ds: &Dataset) -> String {
              export MAX_PIXELS={m}"
         );
     }
+    // With the tools column, the call turns are rendered by the hermes agent template
+    // (Qwen2.5-VL's default in ms-swift, named so that it does not depend on the default).
+    let agent = if ds.config.tool_format == ToolFormat::Framework {
+        "--agent_template hermes \\\n  "
+    } else {
+        ""
+    };
     let _ = write!(
         s,
         "swift sft \\\n  \
@@ -171,7 +201,7 @@ fn swift_script(ds: &Dataset) -> String {
          --gradient_accumulation_steps 8 \\\n  \
          --learning_rate 1e-4 \\\n  \
          --max_length 4096 \\\n  \
-         --output_dir \"$DIR/output-swift\" \\\n  \
+         {agent}--output_dir \"$DIR/output-swift\" \\\n  \
          \"$@\"\n"
     );
     s
@@ -251,28 +281,53 @@ fn readme(ds: &Dataset, stats: &DatasetStats) -> String {
             );
         }
     }
-    r.push_str("\n## LLaMA-Factory\n\n");
-    let _ = writeln!(
-        r,
-        "`dataset_info.json` registers `sage_train` and `sage_test`; `llamafactory_sft.yaml` \
+    let (lf, swift) = frameworks(ds);
+    if !(lf && swift) {
+        let _ = writeln!(
+            r,
+            "\nTool format `framework`: the `tools` column holds the `mobile_use` function and \
+             the answer is {}, so these files are for {} only (export with `--format {}` for \
+             the other framework).",
+            if lf {
+                "a `function_call` turn (LLaMA-Factory's sharegpt tool form)"
+            } else {
+                "an `assistant` turn then a `tool_call` turn (ms-swift's agent form)"
+            },
+            if lf { "LLaMA-Factory" } else { "ms-swift" },
+            if lf { "swift" } else { "sharegpt" }
+        );
+    }
+    if lf {
+        r.push_str("\n## LLaMA-Factory\n\n");
+        let _ = writeln!(
+            r,
+            "`dataset_info.json` registers `sage_train` and `sage_test`; `llamafactory_sft.yaml` \
          trains on them (`image_max_pixels: {budget}`). Edit `model_name_or_path`, then run \
          from this folder:\n\n```sh\nCUDA_VISIBLE_DEVICES=0 llamafactory-cli train llamafactory_sft.yaml\n```"
-    );
-    r.push_str("\n## ms-swift\n\n");
-    r.push_str(
-        "`swift_sft.sh` runs `swift sft` on the same files with `ROOT_IMAGE_DIR` set to this \
+        );
+    }
+    if swift {
+        r.push_str("\n## ms-swift\n\n");
+        r.push_str(
+            "`swift_sft.sh` runs `swift sft` on the same files with `ROOT_IMAGE_DIR` set to this \
          folder (image paths are relative to it; without it ms-swift looks in the working \
          directory and reports a missing image as `PIL.UnidentifiedImageError`):\n\n\
          ```sh\nCUDA_VISIBLE_DEVICES=0 MODEL=Qwen/Qwen2.5-VL-7B-Instruct sh swift_sft.sh\n```\n",
-    );
+        );
+    }
     r
 }
 
-/// The recipe files of an export: (file name, contents).
+/// The recipe files of an export: (file name, contents); with `--tool-format framework`
+/// only the recipe of the framework that reads the files.
 pub(crate) fn recipes(ds: &Dataset, stats: &DatasetStats) -> Vec<(&'static str, String)> {
-    vec![
-        ("README.md", readme(ds, stats)),
-        ("llamafactory_sft.yaml", llamafactory_yaml(ds)),
-        ("swift_sft.sh", swift_script(ds)),
-    ]
+    let (lf, swift) = frameworks(ds);
+    let mut out = vec![("README.md", readme(ds, stats))];
+    if lf {
+        out.push(("llamafactory_sft.yaml", llamafactory_yaml(ds)));
+    }
+    if swift {
+        out.push(("swift_sft.sh", swift_script(ds)));
+    }
+    out
 }

@@ -15,6 +15,8 @@ pub enum StepAction {
     Type(String),
     /// The Enter key (imported data).
     Enter,
+    /// Wait for the screen to change (imported data: AndroidControl's `wait`).
+    Wait,
     /// End of the trajectory: `terminate` with `success` (or `failure` for imported
     /// episodes marked impossible).
     Stop {
@@ -60,6 +62,7 @@ pub fn action_text(a: &StepAction) -> String {
         },
         StepAction::Type(text) => format!("type {}", quoted(text)),
         StepAction::Enter => "press Enter".into(),
+        StepAction::Wait => "wait".into(),
         StepAction::Stop { success: true } => "stop: the task is complete".into(),
         StepAction::Stop { success: false } => "stop: the task cannot be completed".into(),
     }
@@ -103,6 +106,7 @@ pub fn tool_call(a: &StepAction, screen: &ScreenRef, coords: CoordSystem) -> Too
         StepAction::Enter => ToolAction::SystemButton {
             button: "Enter".into(),
         },
+        StepAction::Wait => ToolAction::Wait { time: None },
         StepAction::Stop { success } => ToolAction::Terminate {
             status: if *success { "success" } else { "failure" }.into(),
         },

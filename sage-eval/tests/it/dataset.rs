@@ -1177,3 +1177,151 @@ fn qwen_tool_format_is_qwen_agents_form() {
         assert_eq!(v["name"], "mobile_use");
     }
 }
+
+#[test]
+fn framework_tool_format_uses_each_frameworks_tool_columns() {
+    let app = generated_app();
+    let records = perturbed(&app);
+    let mut answers = Vec::new();
+    for format in [ExportFormat::Sharegpt, ExportFormat::Swift] {
+        let out = tempfile::tempdir().unwrap();
+        let mut cfg = config(PromptVariant::FullCot, format, CoordSystem::Abs, 3);
+        cfg.tool_format = sage_eval::ToolFormat::Framework;
+        build_into(&app, &records, cfg, out.path());
+        let ext = format.extension();
+        let lf = format == ExportFormat::Sharegpt;
+        // Each export carries the recipe of the one framework that reads it.
+        assert_eq!(out.path().join("llamafactory_sft.yaml").exists(), lf);
+        assert_eq!(out.path().join("dataset_info.json").exists(), lf);
+        assert_eq!(out.path().join("swift_sft.sh").exists(), !lf);
+        if lf {
+            let info: Value = serde_json::from_str(
+                &std::fs::read_to_string(out.path().join("dataset_info.json")).unwrap(),
+            )
+            .unwrap();
+            assert_eq!(info["sage_train"]["columns"]["tools"], "tools");
+            assert_eq!(info["sage_train"]["tags"]["function_tag"], "function_call");
+        } else {
+            let sh = std::fs::read_to_string(out.path().join("swift_sft.sh")).unwrap();
+            assert!(sh.contains("--agent_template hermes"));
+        }
+        let mut recs = records_of(&out.path().join(format!("train.{ext}")));
+        recs.extend(records_of(&out.path().join(format!("test.{ext}"))));
+        assert!(!recs.is_empty());
+        for rec in &recs {
+            let system = rec["messages"][0]["content"].as_str().unwrap();
+            assert!(!system.contains("# Tools"), "{system}");
+            let tools: Value = serde_json::from_str(rec["tools"].as_str().unwrap()).unwrap();
+            let (w, h) = (&rec["meta"]["image_width"], &rec["meta"]["image_height"]);
+            assert_eq!(tools[0]["function"]["name"], "mobile_use");
+            let desc = tools[0]["function"]["description"].as_str().unwrap();
+            assert!(desc.contains(&format!("The screen's resolution is {w}x{h}.")));
+            let msgs = rec["messages"].as_array().unwrap();
+            let answer = if lf {
+                // user, then one function_call turn (LLaMA-Factory's alternation).
+                assert_eq!(msgs.len(), 3);
+                assert_eq!(msgs[2]["role"], "function_call");
+                msgs[2]["content"].as_str().unwrap().to_string()
+            } else {
+                assert_eq!(msgs.len(), 4);
+                assert_eq!(msgs[2]["role"], "assistant");
+                assert_eq!(msgs[3]["role"], "tool_call");
+                let call: Value =
+                    serde_json::from_str(msgs[3]["content"].as_str().unwrap()).unwrap();
+                assert_eq!(call["name"], "mobile_use");
+                // What ms-swift's hermes template makes of the two turns.
+                format!(
+                    "{}<tool_call>\n{}\n</tool_call>",
+                    msgs[2]["content"].as_str().unwrap(),
+                    msgs[3]["content"].as_str().unwrap()
+                )
+            };
+            assert!(answer.starts_with("Thought: "), "{answer}");
+            assert!(answer.contains("\nAction: "), "{answer}");
+            answers.push(answer);
+        }
+    }
+    // Both frameworks are trained on the same answers.
+    let (a, b) = answers.split_at(answers.len() / 2);
+    assert_eq!(a, b);
+}
+
+/// The AndroidControl record of the fixtures (smolagents form), whose screenshot was
+/// replaced by a placeholder: as it is, the importer names the field it cannot use; with
+/// blank screenshots of the size the placeholder states (1080x2400) in its place, the
+/// record's own actions become step samples whose targets the export keeps inside the image.
+#[test]
+fn androidcontrol_fixture_record_imports() {
+    use base64::Engine as _;
+    let file = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/fixtures/datasets/androidcontrol_smolagents"
+    ))
+    .join("smolagents_android-control_sample.no_screenshots.json");
+    if !file.exists() {
+        eprintln!(
+            "skipping: {} not found (no shared fixtures)",
+            file.display()
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let e = sage_eval::import_androidcontrol(&file, &dir.path().join("img"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("smolagents_android-control_sample.no_screenshots.json: line 1: field `screenshots_b64`: 1 screenshots for 3 actions"),
+        "{e}"
+    );
+    let mut rec: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::RgbImage::new(1080, 2400)
+        .write_to(&mut png, image::ImageFormat::Png)
+        .unwrap();
+    let shot = base64::engine::general_purpose::STANDARD.encode(png.get_ref());
+    let n = rec["actions"].as_array().unwrap().len();
+    rec["screenshots_b64"] = Value::from(vec![shot; n + 1]);
+    let with_shots = dir.path().join("episode.json");
+    std::fs::write(&with_shots, rec.to_string()).unwrap();
+    let eps = sage_eval::import_androidcontrol(&with_shots, &dir.path().join("img")).unwrap();
+    assert_eq!(eps.len(), 1);
+    assert_eq!(eps[0].task, "androidcontrol/13");
+    assert_eq!(eps[0].app, "CruiseDeals");
+    assert_eq!(eps[0].steps.len(), n + 1);
+    let mut b = DatasetBuilder::new(DatasetConfig {
+        test_fraction: 1.0,
+        ..DatasetConfig::default()
+    });
+    b.add_episode(eps.into_iter().next().unwrap());
+    let out = tempfile::tempdir().unwrap();
+    write_dataset(&b.build().unwrap(), out.path(), &TemplateTeacher).unwrap();
+    let test = records_of(&out.path().join("test.json"));
+    assert_eq!(test.len(), n + 1);
+    // open, the recorded click (in the 504x1120 image the export writes), a swipe up, STOP.
+    let answers: Vec<&str> = test
+        .iter()
+        .map(|r| r["messages"][2]["content"].as_str().unwrap())
+        .collect();
+    assert!(
+        answers[0].contains(r#""action":"open","text":"CruiseDeals""#),
+        "{}",
+        answers[0]
+    );
+    let call: Value = serde_json::from_str(
+        answers[1]
+            .split("<tool_call>\n")
+            .nth(1)
+            .unwrap()
+            .trim_end_matches("\n</tool_call>"),
+    )
+    .unwrap();
+    let xy = &call["arguments"]["coordinate"];
+    assert_eq!(call["arguments"]["action"], "click");
+    // 313 * 504 / 1080 = 146.1, 708 * 1120 / 2400 = 330.4
+    assert!((xy[0].as_i64().unwrap() - 146).abs() <= 1, "{xy}");
+    assert!((xy[1].as_i64().unwrap() - 330).abs() <= 1, "{xy}");
+    assert!(answers[2].contains("Action: swipe up"), "{}", answers[2]);
+    assert!(answers[3].contains(r#""terminate""#), "{}", answers[3]);
+    let checked = check_targets_inside_kept_images(out.path(), &["test.json"]);
+    assert!(checked > 0);
+}
