@@ -21,7 +21,9 @@
 #   scripts/check-frameworks.sh                 # everything
 #   SAGE_FW_SKIP_TRAIN=1 scripts/check-frameworks.sh   # loaders only
 # Environment: SAGE_FW_CACHE (venvs and the tiny model; default ~/.cache/sage-frameworks),
-# SAGE_FW_WORK (exports; default a fresh temporary folder), PYTHON (default python3),
+# SAGE_FW_WORK (exports; default a fresh temporary folder; a sage demo found there is
+# reused), SAGE_FW_DEMO_ARGS (sage demo's size, default "--steps 300 --tasks 4"),
+# SAGE_FW_JOBS (exports built at once, default 2), PYTHON (default python3),
 # LLAMAFACTORY_VERSION (0.9.5), MS_SWIFT_VERSION (4.6.0), PIP_EXTRA (extra pip arguments,
 # e.g. an index for CPU-only torch).
 set -euo pipefail
@@ -38,6 +40,9 @@ TORCH_VERSION=${TORCH_VERSION:-2.11.0}
 TORCHVISION_VERSION=${TORCHVISION_VERSION:-0.26.0}
 TORCHAUDIO_VERSION=${TORCHAUDIO_VERSION:-2.11.0}
 PIP_EXTRA=${PIP_EXTRA:-}
+# The simulated app the exports come from, and how many exports run at once.
+DEMO_ARGS=${SAGE_FW_DEMO_ARGS:---steps 300 --tasks 4}
+JOBS=${SAGE_FW_JOBS:-2}
 FIXTURES=$ROOT/../shared/fixtures
 mkdir -p "$CACHE" "$WORK"
 log() { printf '[check-frameworks] %s\n' "$*" >&2; }
@@ -50,7 +55,8 @@ if [ -f "$WORK/demo/perturbed.jsonl" ]; then
   log "reusing the simulated app's priors and perturbations in $WORK/demo"
 else
   log "simulated app, priors and perturbations (sage demo) into $WORK/demo"
-  "$SAGE" demo --out "$WORK/demo" --seed 1 --steps 300 --tasks 4 --bootstrap 50 >/dev/null
+  # shellcheck disable=SC2086
+  "$SAGE" demo --out "$WORK/demo" --seed 1 $DEMO_ARGS --bootstrap 50 >/dev/null
 fi
 rm -rf "$WORK/exports"
 # The tool formats this binary offers, read from its --help ("[possible values: a, b]").
@@ -58,11 +64,14 @@ TOOL_FORMATS=$("$SAGE" dataset build --help | grep -A12 -- '--tool-format' \
   | sed -n 's/.*possible values: \(.*\)\]/\1/p' | head -1 | tr -d ,)
 TOOL_FORMATS=${TOOL_FORMATS:-text}
 EXPORTS=()
-export_one() { # name, then sage dataset build flags
+FAILED=0
+mkdir -p "$WORK/logs"
+export_one() { # name, then sage dataset build flags; $JOBS exports at a time
   local name=$1; shift
-  "$SAGE" dataset build --perturbed "$WORK/demo/perturbed.jsonl" --graph "$WORK/demo/graph_v1" \
-    --out "$WORK/exports/$name" --test-fraction 0.3 "$@" 2>>"$WORK/sage.log"
   EXPORTS+=("$WORK/exports/$name")
+  while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n || FAILED=1; done
+  "$SAGE" dataset build --perturbed "$WORK/demo/perturbed.jsonl" --graph "$WORK/demo/graph_v1" \
+    --out "$WORK/exports/$name" --test-fraction 0.3 "$@" 2>"$WORK/logs/sage-$name.log" &
 }
 for v in direct nocot fullcot partcot; do
   for c in abs rel999 rel1000; do
@@ -80,9 +89,11 @@ for t in $TOOL_FORMATS; do
     export_one "$v-abs-tool$t-swift" --variant "$v" --tool-format "$t" --format swift
   done
 done
+while [ "$(jobs -rp | wc -l)" -gt 0 ]; do wait -n || FAILED=1; done
+[ "$FAILED" = 0 ] || { log "an export failed: see $WORK/logs/sage-*.log"; exit 1; }
 if [ -d "$FIXTURES/datasets/aitz_coat" ]; then
   "$SAGE" dataset import-aitz --input "$FIXTURES/datasets/aitz_coat" --out "$WORK/exports/aitz-abs" \
-    --test-fraction 0.5 2>>"$WORK/sage.log"
+    --test-fraction 0.5 2>"$WORK/logs/sage-aitz-abs.log"
   EXPORTS+=("$WORK/exports/aitz-abs")
 fi
 log "${#EXPORTS[@]} exports under $WORK/exports"
