@@ -43,6 +43,9 @@ PIP_EXTRA=${PIP_EXTRA:-}
 # The simulated app the exports come from, and how many exports run at once.
 DEMO_ARGS=${SAGE_FW_DEMO_ARGS:---steps 300 --tasks 4}
 JOBS=${SAGE_FW_JOBS:-2}
+# Records encoded per split and export (0: all), and the exports whose recipes are run.
+MAX_RECORDS=${SAGE_FW_MAX_RECORDS:-0}
+TRAIN_EXPORTS=${SAGE_FW_TRAIN_EXPORTS:-fullcot-abs-sharegpt direct-abs-swift fullcot-abs-toolqwen fullcot-abs-toolframework fullcot-abs-toolframework-swift}
 FIXTURES=$ROOT/../shared/fixtures
 mkdir -p "$CACHE" "$WORK"
 log() { printf '[check-frameworks] %s\n' "$*" >&2; }
@@ -58,7 +61,13 @@ else
   # shellcheck disable=SC2086
   "$SAGE" demo --out "$WORK/demo" --seed 1 $DEMO_ARGS --bootstrap 50 >/dev/null
 fi
-rm -rf "$WORK/exports"
+if [ -n "${SAGE_FW_REUSE_EXPORTS:-}" ] && [ -d "$WORK/exports" ]; then
+  log "reusing the exports in $WORK/exports"
+  REUSE=1
+else
+  rm -rf "$WORK/exports"
+  REUSE=
+fi
 # The tool formats this binary offers, read from its --help ("[possible values: a, b]").
 TOOL_FORMATS=$("$SAGE" dataset build --help | grep -A12 -- '--tool-format' \
   | sed -n 's/.*possible values: \(.*\)\]/\1/p' | head -1 | tr -d ,)
@@ -69,6 +78,7 @@ mkdir -p "$WORK/logs"
 export_one() { # name, then sage dataset build flags; $JOBS exports at a time
   local name=$1; shift
   EXPORTS+=("$WORK/exports/$name")
+  [ -n "$REUSE" ] && return
   while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n || FAILED=1; done
   "$SAGE" dataset build --perturbed "$WORK/demo/perturbed.jsonl" --graph "$WORK/demo/graph_v1" \
     --out "$WORK/exports/$name" --test-fraction 0.3 "$@" 2>"$WORK/logs/sage-$name.log" &
@@ -92,7 +102,7 @@ done
 while [ "$(jobs -rp | wc -l)" -gt 0 ]; do wait -n || FAILED=1; done
 [ "$FAILED" = 0 ] || { log "an export failed: see $WORK/logs/sage-*.log"; exit 1; }
 if [ -d "$FIXTURES/datasets/aitz_coat" ]; then
-  "$SAGE" dataset import-aitz --input "$FIXTURES/datasets/aitz_coat" --out "$WORK/exports/aitz-abs" \
+  [ -n "$REUSE" ] || "$SAGE" dataset import-aitz --input "$FIXTURES/datasets/aitz_coat" --out "$WORK/exports/aitz-abs" \
     --test-fraction 0.5 2>"$WORK/logs/sage-aitz-abs.log"
   EXPORTS+=("$WORK/exports/aitz-abs")
 fi
@@ -246,15 +256,16 @@ def check_targets(rec, size):
     return bad
 PY
 
-log "LLaMA-Factory $LF_VERSION: loading every record"
-"$LF/bin/python" - "$MODEL" "$CHECK_PY" "${EXPORTS[@]}" >"$WORK/lf.txt" <<'PY'
+export MAX_RECORDS
+log "LLaMA-Factory $LF_VERSION and ms-swift $SWIFT_VERSION: loading every record (logs in $WORK/logs)"
+"$LF/bin/python" - "$MODEL" "$CHECK_PY" "${EXPORTS[@]}" >"$WORK/lf.txt" 2>"$WORK/logs/lf-load.log" <<'PY' &
 import glob, json, math, os, sys
 sys.path.insert(0, os.path.dirname(sys.argv[2]))
 from check_images import records, check_targets
 from llamafactory.hparams import get_train_args
 from llamafactory.model import load_tokenizer
 from llamafactory.data import get_template_and_fix_tokenizer, get_dataset
-model, exports = sys.argv[1], sys.argv[3:]
+model, cap, exports = sys.argv[1], int(os.environ["MAX_RECORDS"]), sys.argv[3:]
 total = loaded = bad_size = bad_target = n_exports = 0
 for d in exports:
     # An export is for LLaMA-Factory when it carries its recipe (all but --tool-format
@@ -267,7 +278,9 @@ for d in exports:
         recs = records(f"{d}/{split[5:]}.{ext}")
         if not recs:
             continue
-        args = dict(model_name_or_path=model, stage="sft", do_train=True, finetuning_type="lora",
+        if cap:
+            recs = recs[:cap]
+        args = dict(max_samples=cap or None, model_name_or_path=model, stage="sft", do_train=True, finetuning_type="lora",
                     dataset_dir=d, dataset=split, template="qwen2_vl", cutoff_len=16384,
                     output_dir=f"{d}/.lf-out", overwrite_cache=True, report_to="none",
                     image_max_pixels=int(open(f"{d}/llamafactory_sft.yaml").read()
@@ -302,13 +315,13 @@ print(json.dumps({"exports": n_exports, "records": total, "loaded": loaded,
                   "bad_size": bad_size, "bad_target": bad_target}))
 PY
 
-log "ms-swift $SWIFT_VERSION: loading every record"
-"$SW/bin/python" - "$MODEL" "$CHECK_PY" "${EXPORTS[@]}" >"$WORK/swift.txt" <<'PY'
+LF_PID=$!
+"$SW/bin/python" - "$MODEL" "$CHECK_PY" "${EXPORTS[@]}" >"$WORK/swift.txt" 2>"$WORK/logs/swift-load.log" <<'PY' || true
 import json, os, sys
 sys.path.insert(0, os.path.dirname(sys.argv[2]))
 from check_images import records, check_targets
 from swift import get_processor, get_template, load_dataset
-model, exports = sys.argv[1], sys.argv[3:]
+model, cap, exports = sys.argv[1], int(os.environ["MAX_RECORDS"]), sys.argv[3:]
 processor = get_processor(model, model_type="qwen2_5_vl")
 total = loaded = bad_size = bad_target = n_exports = 0
 for d in exports:
@@ -329,6 +342,10 @@ for d in exports:
         if not recs:
             continue
         ds, _ = load_dataset([path], strict=True)
+        n_loaded = len(ds)
+        if cap:
+            recs = recs[:cap]
+            ds = ds.select(range(min(cap, n_loaded)))
         ok = 0
         for row, rec in zip(ds, recs):
             enc = template.encode(row)
@@ -339,10 +356,12 @@ for d in exports:
                 bad_size += size != (rec["meta"]["image_width"], rec["meta"]["image_height"])
                 bad_target += check_targets(rec, size)
         total += len(recs); loaded += min(ok, len(ds))
-        print(f"{d} {split} records={len(recs)} loaded={len(ds)} encoded={ok}", file=sys.stderr)
+        print(f"{d} {split} records={len(recs)} loaded={n_loaded} encoded={ok}", file=sys.stderr)
 print(json.dumps({"exports": n_exports, "records": total, "loaded": loaded,
                   "bad_size": bad_size, "bad_target": bad_target}))
 PY
+wait "$LF_PID" || true
+grep -h 'records=' "$WORK/logs/lf-load.log" "$WORK/logs/swift-load.log" >&2 || true
 
 # ---------------------------------------------------------------- two training steps
 # Each recipe as the export writes it; the overrides appended on the command line (both
@@ -360,10 +379,10 @@ train_lf() {
         model_name_or_path="$MODEL" max_steps=2 bf16=false cutoff_len=16384 \
         per_device_train_batch_size=1 gradient_accumulation_steps=1 save_strategy=no \
         eval_strategy=no preprocessing_num_workers=1 output_dir="$d/.lf-train" \
-        >"$d/.lf-train.log" 2>&1); then
+        >"$WORK/logs/lf-train-$(basename "$d").log" 2>&1); then
     TRAINED_LF=$((TRAINED_LF + 1))
   else
-    log "LLaMA-Factory training failed: $d/.lf-train.log"
+    log "LLaMA-Factory training failed: $WORK/logs/lf-train-$(basename "$d").log"
   fi
 }
 train_swift() {
@@ -374,16 +393,15 @@ train_swift() {
         --model_type qwen2_5_vl --template qwen2_5_vl --max_steps 2 --torch_dtype float32 \
         --gradient_accumulation_steps 1 --save_strategy no --eval_strategy no \
         --max_length 16384 --dataset_num_proc 1 --output_dir "$d/.swift-train" \
-        >"$d/.swift-train.log" 2>&1); then
+        >"$WORK/logs/swift-train-$(basename "$d").log" 2>&1); then
     TRAINED_SW=$((TRAINED_SW + 1))
   else
-    log "ms-swift training failed: $d/.swift-train.log"
+    log "ms-swift training failed: $WORK/logs/swift-train-$(basename "$d").log"
   fi
 }
 if [ -z "${SAGE_FW_SKIP_TRAIN:-}" ]; then
-  for d in "$WORK/exports/fullcot-abs-sharegpt" "$WORK/exports/direct-abs-swift" \
-           "$WORK/exports/fullcot-abs-toolqwen" "$WORK/exports/fullcot-abs-toolframework" \
-           "$WORK/exports/fullcot-abs-toolframework-swift"; do
+  for name in $TRAIN_EXPORTS; do
+    d=$WORK/exports/$name
     [ -d "$d" ] || continue
     [ -f "$d/llamafactory_sft.yaml" ] && train_lf "$d"
     [ -f "$d/swift_sft.sh" ] && train_swift "$d"
@@ -396,8 +414,10 @@ LE=$(field "$WORK/lf.txt" exports) LR=$(field "$WORK/lf.txt" records) LL=$(field
 SE=$(field "$WORK/swift.txt" exports) SR=$(field "$WORK/swift.txt" records) SL=$(field "$WORK/swift.txt" loaded)
 BAD=$(( $(field "$WORK/lf.txt" bad_size) + $(field "$WORK/lf.txt" bad_target) \
       + $(field "$WORK/swift.txt" bad_size) + $(field "$WORK/swift.txt" bad_target) ))
+CAPPED=""
+[ "$MAX_RECORDS" != 0 ] && CAPPED=" (first $MAX_RECORDS per split)"
 echo "check-frameworks: ${#EXPORTS[@]} exports; LLaMA-Factory $LF_VERSION loaded $LL/$LR records of $LE exports," \
-  "ms-swift $SWIFT_VERSION $SL/$SR of $SE; torch $TORCH_VERSION; images or targets off: $BAD;" \
+  "ms-swift $SWIFT_VERSION $SL/$SR of $SE$CAPPED; torch $TORCH_VERSION; images or targets off: $BAD;" \
   "two-step training LLaMA-Factory $TRAINED_LF/$RUNS_LF, ms-swift $TRAINED_SW/$RUNS_SW"
 [ "$LL" = "$LR" ] && [ "$SL" = "$SR" ] && [ "$BAD" = 0 ] && [ "$LR" -gt 0 ] && [ "$SR" -gt 0 ] \
   && [ "$TRAINED_LF" = "$RUNS_LF" ] && [ "$TRAINED_SW" = "$RUNS_SW" ]

@@ -24,7 +24,7 @@ const MAX_SCREENSHOT_BYTES: usize = 64 << 20;
 /// One episode record (only the fields we use; others, such as `step_instructions`, are
 /// ignored).
 #[derive(Debug, Deserialize)]
-struct Episode {
+struct AcRecord {
     episode_id: serde_json::Value,
     goal: String,
     screenshots_b64: Vec<String>,
@@ -92,7 +92,7 @@ pub fn import_androidcontrol(path: &Path, image_dir: &Path) -> DatasetResult<Vec
     }
     let mut episodes = Vec::with_capacity(values.len());
     for (n, v) in values {
-        let ep: Episode =
+        let ep: AcRecord =
             serde_json::from_value(v).map_err(|e| err::record(path, n, e.to_string()))?;
         episodes.push(episode(&ep, image_dir).map_err(|e| match e {
             Bad::Field(m) => err::record(path, n, m),
@@ -107,7 +107,7 @@ enum Bad {
     Other(crate::error::EvalError),
 }
 
-fn episode(ep: &Episode, image_dir: &Path) -> Result<ImportedEpisode, Bad> {
+fn episode(ep: &AcRecord, image_dir: &Path) -> Result<ImportedEpisode, Bad> {
     let id = match &ep.episode_id {
         serde_json::Value::String(s) => s.clone(),
         serde_json::Value::Number(n) => n.to_string(),
@@ -137,7 +137,7 @@ fn episode(ep: &Episode, image_dir: &Path) -> Result<ImportedEpisode, Bad> {
         let (image, w, h) =
             decode_screenshot(b64, image_dir, &format!("{stem}_{i}")).map_err(|m| match m {
                 Bad::Field(m) => Bad::Field(format!("field `{field}`: {m}")),
-                other => other,
+                other @ Bad::Other(_) => other,
             })?;
         let screen = Screen::parse(
             &format!(
@@ -214,34 +214,34 @@ fn decode_screenshot(b64: &str, dir: &Path, name: &str) -> Result<(PathBuf, u32,
 }
 
 /// One AndroidControl action as a step action, on a `w` x `h` screenshot.
-fn step_action(a: &RawAction, w: u32, h: u32) -> Result<StepAction, String> {
+fn step_action(act: &RawAction, width: u32, height: u32) -> Result<StepAction, String> {
     let point = || -> Result<Point, String> {
-        let (Some(x), Some(y)) = (a.x, a.y) else {
-            return Err(format!("`{}` needs `x` and `y`", a.action_type));
+        let (Some(x), Some(y)) = (act.x, act.y) else {
+            return Err(format!("`{}` needs `x` and `y`", act.action_type));
         };
         if !(x.is_finite() && y.is_finite())
             || x < 0.0
             || y < 0.0
-            || x > f64::from(w)
-            || y > f64::from(h)
+            || x > f64::from(width)
+            || y > f64::from(height)
         {
             return Err(format!(
-                "`{}` at ({x}, {y}) lies outside the {w}x{h} screenshot",
-                a.action_type
+                "`{}` at ({x}, {y}) lies outside the {width}x{height} screenshot",
+                act.action_type
             ));
         }
         // In bounds: the cast cannot overflow.
         Ok(Point {
-            x: (x.round() as i32).min(w as i32 - 1),
-            y: (y.round() as i32).min(h as i32 - 1),
+            x: (x.round() as i32).min(width as i32 - 1),
+            y: (y.round() as i32).min(height as i32 - 1),
         })
     };
     let text = |field: &str, v: &Option<String>| -> Result<String, String> {
         v.clone()
             .filter(|s| !s.trim().is_empty())
-            .ok_or_else(|| format!("`{}` needs `{field}`", a.action_type))
+            .ok_or_else(|| format!("`{}` needs `{field}`", act.action_type))
     };
-    Ok(match a.action_type.as_str() {
+    Ok(match act.action_type.as_str() {
         "click" => StepAction::Act(Action::Tap {
             target: point_target(point()?),
         }),
@@ -249,9 +249,9 @@ fn step_action(a: &RawAction, w: u32, h: u32) -> Result<StepAction, String> {
             target: point_target(point()?),
         }),
         "scroll" => {
-            let (w, h) = (w as i32, h as i32);
+            let (w, h) = (width as i32, height as i32);
             let (mid_x, mid_y) = (w / 2, h / 2);
-            let (from, to) = match text("direction", &a.direction)?.as_str() {
+            let (from, to) = match text("direction", &act.direction)?.as_str() {
                 "down" => ((mid_x, h * 3 / 4), (mid_x, h / 4)),
                 "up" => ((mid_x, h / 4), (mid_x, h * 3 / 4)),
                 "right" => ((w * 3 / 4, mid_y), (w / 4, mid_y)),
@@ -271,9 +271,9 @@ fn step_action(a: &RawAction, w: u32, h: u32) -> Result<StepAction, String> {
                 target: None,
             })
         }
-        "input_text" => StepAction::Type(text("text", &a.text)?),
+        "input_text" => StepAction::Type(text("text", &act.text)?),
         "open_app" => StepAction::Act(Action::Launch {
-            package: text("app_name", &a.app_name)?,
+            package: text("app_name", &act.app_name)?,
             activity: None,
         }),
         "navigate_back" => StepAction::Act(Action::Back),
