@@ -257,6 +257,9 @@ def check_targets(rec, size):
 PY
 
 export MAX_RECORDS
+if [ -n "${SAGE_FW_SKIP_LOAD:-}" ] && [ -s "$WORK/lf.txt" ] && [ -s "$WORK/swift.txt" ]; then
+  log "reusing the loader results in $WORK/lf.txt and $WORK/swift.txt"
+else
 log "LLaMA-Factory $LF_VERSION and ms-swift $SWIFT_VERSION: loading every record (logs in $WORK/logs)"
 "$LF/bin/python" - "$MODEL" "$CHECK_PY" "${EXPORTS[@]}" >"$WORK/lf.txt" 2>"$WORK/logs/lf-load.log" <<'PY' &
 import glob, json, math, os, sys
@@ -361,14 +364,17 @@ print(json.dumps({"exports": n_exports, "records": total, "loaded": loaded,
                   "bad_size": bad_size, "bad_target": bad_target}))
 PY
 wait "$LF_PID" || true
+fi
 grep -h 'records=' "$WORK/logs/lf-load.log" "$WORK/logs/swift-load.log" >&2 || true
 
 # ---------------------------------------------------------------- two training steps
 # Each recipe as the export writes it; the overrides appended on the command line (both
 # tools let later arguments win) only swap the placeholder model for the tiny one and
 # make it CPU-sized: max_steps 2, float32 (no bf16 on this CPU), batch 1 without
-# accumulation, no saving and no evaluation, one preprocessing worker, a fresh output
-# folder. LLaMA-Factory's recipe runs from its export folder (dataset_dir: .), ms-swift's
+# accumulation, no checkpoints or evaluation during the two steps (LLaMA-Factory:
+# save_steps/eval_steps beyond them, since its command line reads `no` as a YAML boolean;
+# max_samples=8 of each dataset, as its tokenisation of the tiny byte-level tokenizer is
+# slow), one preprocessing worker, a fresh output folder. LLaMA-Factory's recipe runs from its export folder (dataset_dir: .), ms-swift's
 # from / so that only ROOT_IMAGE_DIR, which the script sets, can find the images.
 TRAINED_LF=0 TRAINED_SW=0 RUNS_LF=0 RUNS_SW=0
 train_lf() {
@@ -376,9 +382,9 @@ train_lf() {
   RUNS_LF=$((RUNS_LF + 1))
   log "LLaMA-Factory: two steps of $d/llamafactory_sft.yaml"
   if (cd "$d" && CUDA_VISIBLE_DEVICES="" "$LF/bin/llamafactory-cli" train llamafactory_sft.yaml \
-        model_name_or_path="$MODEL" max_steps=2 bf16=false cutoff_len=16384 \
-        per_device_train_batch_size=1 gradient_accumulation_steps=1 save_strategy=no \
-        eval_strategy=no preprocessing_num_workers=1 output_dir="$d/.lf-train" \
+        model_name_or_path="$MODEL" max_steps=2 bf16=false cutoff_len=16384 max_samples=8 \
+        per_device_train_batch_size=1 gradient_accumulation_steps=1 save_steps=1000000 \
+        eval_steps=1000000 preprocessing_num_workers=1 output_dir="$d/.lf-train" \
         >"$WORK/logs/lf-train-$(basename "$d").log" 2>&1); then
     TRAINED_LF=$((TRAINED_LF + 1))
   else

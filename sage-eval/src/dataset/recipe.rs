@@ -190,7 +190,7 @@ fn swift_script(ds: &Dataset) -> String {
          --model \"$MODEL\" \\\n  \
          --dataset \"$DIR/train.{ext}\" \\\n  \
          --val_dataset \"$DIR/test.{ext}\" \\\n  \
-         --train_type lora \\\n  \
+         --tuner_type lora \\\n  \
          --lora_rank 8 \\\n  \
          --target_modules all-linear \\\n  \
          --freeze_vit true \\\n  \
