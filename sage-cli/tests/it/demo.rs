@@ -41,8 +41,8 @@ fn small_demo_runs_every_stage_and_is_deterministic() {
     let explore = ja["explore"].as_array().expect("explore rows");
     assert_eq!(
         explore.len(),
-        12,
-        "4 policies and 2 DroidBot -random variants x 2 app versions"
+        14,
+        "5 policies (the oracle included) and 2 DroidBot -random variants x 2 app versions"
     );
     for r in explore {
         let visited = r["truth_screens_visited"].as_u64().unwrap();
@@ -71,7 +71,13 @@ fn small_demo_runs_every_stage_and_is_deterministic() {
     ] {
         assert!(report.contains(heading), "report.md lacks {heading:?}");
     }
-    for svg in ["exploration_v1.svg", "exploration_v2.svg", "delta.svg"] {
+    for svg in [
+        "exploration_v1.svg",
+        "exploration_v2.svg",
+        "truth_curve_v1.svg",
+        "truth_curve_v2.svg",
+        "delta.svg",
+    ] {
         let text = std::fs::read_to_string(a.join("plots").join(svg)).expect("plot");
         assert!(text.starts_with("<svg"), "{svg} is an SVG document");
     }
