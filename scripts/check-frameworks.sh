@@ -371,9 +371,9 @@ grep -h 'records=' "$WORK/logs/lf-load.log" "$WORK/logs/swift-load.log" >&2 || t
 # Each recipe as the export writes it; the overrides appended on the command line (both
 # tools let later arguments win) only swap the placeholder model for the tiny one and
 # make it CPU-sized: max_steps 2, float32 (no bf16 on this CPU), batch 1 without
-# accumulation, no checkpoints or evaluation during the two steps (LLaMA-Factory:
-# save_steps/eval_steps beyond them, since its command line reads `no` as a YAML boolean;
-# max_samples=8 of each dataset, as its tokenisation of the tiny byte-level tokenizer is
+# accumulation, no checkpoints and no evaluation (LLaMA-Factory: the strategies quoted,
+# since its command line, OmegaConf.from_cli, reads a bare `no` as a YAML boolean;
+# max_samples=8 of each dataset, as its tokenisation with the tiny byte-level tokenizer is
 # slow), one preprocessing worker, a fresh output folder. LLaMA-Factory's recipe runs from its export folder (dataset_dir: .), ms-swift's
 # from / so that only ROOT_IMAGE_DIR, which the script sets, can find the images.
 TRAINED_LF=0 TRAINED_SW=0 RUNS_LF=0 RUNS_SW=0
@@ -383,8 +383,8 @@ train_lf() {
   log "LLaMA-Factory: two steps of $d/llamafactory_sft.yaml"
   if (cd "$d" && CUDA_VISIBLE_DEVICES="" "$LF/bin/llamafactory-cli" train llamafactory_sft.yaml \
         model_name_or_path="$MODEL" max_steps=2 bf16=false cutoff_len=16384 max_samples=8 \
-        per_device_train_batch_size=1 gradient_accumulation_steps=1 save_steps=1000000 \
-        eval_steps=1000000 preprocessing_num_workers=1 output_dir="$d/.lf-train" \
+        per_device_train_batch_size=1 gradient_accumulation_steps=1 save_strategy="'no'" \
+        eval_strategy="'no'" preprocessing_num_workers=1 output_dir="$d/.lf-train" \
         >"$WORK/logs/lf-train-$(basename "$d").log" 2>&1); then
     TRAINED_LF=$((TRAINED_LF + 1))
   else
