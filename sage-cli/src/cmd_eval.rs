@@ -96,7 +96,7 @@ impl AgentChoice {
                 vlm.online_agent(model)
             }
             AgentChoice::Learned => anyhow::bail!(
-                "--agent learned is built from --model by `sage eval agent` and `sage eval online`"
+                "--agent learned is built from --model by `sage eval agent`, `sage eval online` and `sage eval online-suite`"
             ),
         }
     }
@@ -117,7 +117,7 @@ impl AgentChoice {
                 Ok((agent, Some(model)))
             }
             AgentChoice::Learned => anyhow::bail!(
-                "--agent learned is built from --model by `sage eval agent` and `sage eval online`"
+                "--agent learned is built from --model by `sage eval agent`, `sage eval online` and `sage eval online-suite`"
             ),
         }
     }

@@ -15,7 +15,7 @@ use sage_eval::{
 use sage_learn::{
     AppData, CompareConfig, ComparisonTable, LearnedAgent, Model, ModelConfig, Regime,
     RegimeResult, SplitData, TableLine, TrainConfig, build_app_data, comparison_table,
-    macro_f1_interval, mixed_scores, prepare, read_training_records, train,
+    macro_f1_interval, mixed_scores, prepare, read_training_records, train, trusted_score,
 };
 
 use crate::util::{Outcome, print_json, progress};
@@ -246,6 +246,76 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// CPU time of this process so far (user + system, all threads), in seconds, where
+/// Linux reports it (`/proc/self/stat`, in clock ticks of 1/100 s).
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces):
+    // state is field 3, utime 14 and stime 15.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// Wall and CPU time of the phases of a run.
+struct Phases {
+    rows: Vec<(String, f64, Option<f64>)>,
+    wall: Instant,
+    cpu: Option<f64>,
+}
+
+impl Phases {
+    fn new() -> Phases {
+        Phases {
+            rows: Vec::new(),
+            wall: Instant::now(),
+            cpu: cpu_seconds(),
+        }
+    }
+
+    /// Ends the current phase under `name` and starts the next.
+    fn end(&mut self, name: &str) {
+        let cpu = cpu_seconds();
+        let used = match (cpu, self.cpu) {
+            (Some(now), Some(then)) => Some(now - then),
+            _ => None,
+        };
+        self.rows
+            .push((name.to_string(), self.wall.elapsed().as_secs_f64(), used));
+        self.wall = Instant::now();
+        self.cpu = cpu;
+    }
+}
+
+/// `f` over `items` on two threads, results in item order: the same results as one
+/// thread would give, since every item is computed alone.
+fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let slots: Slots<R> = std::sync::Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(item) = items.get(i) else { break };
+                    let r = f(item);
+                    if let Ok(mut v) = slots.lock() {
+                        v[i] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    slots
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
 /// Results of parallel jobs, one slot per job in job order.
 type Slots<T> = std::sync::Mutex<Vec<Option<T>>>;
 
@@ -362,7 +432,8 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
     anyhow::ensure!(a.train_apps >= 1, "--train-apps must be at least 1");
     anyhow::ensure!(a.test_apps >= 1, "--test-apps must be at least 1");
     let start = Instant::now();
-    let mut timing: Vec<(String, f64)> = Vec::new();
+    let cpu_start = cpu_seconds();
+    let mut phases = Phases::new();
     let cfg = CompareConfig {
         train_apps: a.train_apps,
         test_apps: a.test_apps,
@@ -373,17 +444,12 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
 
     // 1. Apps: generate, drift, explore, priors, perturbations.
-    let t = Instant::now();
     let apps = build_apps(&cfg)?;
     let n_test = a.test_apps.min(apps.len() - 1);
     let (train_apps, test_apps) = apps.split_at(apps.len() - n_test);
-    timing.push((
-        "apps (generate, explore, priors, perturb)".into(),
-        t.elapsed().as_secs_f64(),
-    ));
+    phases.end("apps (generate, explore, priors, perturb)");
 
     // 2. Datasets: the mixture and the clean set over A (same split), all of B as test.
-    let t = Instant::now();
     let data = a.out.join("data");
     let a_refs: Vec<&AppData> = train_apps.iter().collect();
     let b_refs: Vec<&AppData> = test_apps.iter().collect();
@@ -399,11 +465,10 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
         a.seed,
     )?;
     write_apps_dataset(&b_refs, &unseen_dir, [1.0; 6], 1.0, a.seed)?;
-    timing.push(("datasets".into(), t.elapsed().as_secs_f64()));
+    phases.end("datasets");
 
     // 3. Training: the three regimes, two at a time (each on one thread: the same weights
     // as alone).
-    let t = Instant::now();
     let mix = read_training_records(&mix_dir)?;
     let clean = read_training_records(&clean_dir)?;
     let jobs: [(Regime, &[sage_learn::Record]); 3] = [
@@ -498,10 +563,9 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             model: Arc::new(fresh),
         },
     );
-    timing.push(("training (three regimes)".into(), t.elapsed().as_secs_f64()));
+    phases.end("training (three regimes)");
 
     // 4. Offline: every model on the held-out tasks of A and on all of B.
-    let t = Instant::now();
     let boot = BootstrapConfig {
         b: a.bootstrap,
         seed: a.seed,
@@ -520,12 +584,15 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
         let test = dir.join("test_samples.jsonl");
         let samples = read_test_samples(&test)?;
         let bar = progress((samples.len() * trained.len()) as u64, key);
-        let mut scored: Vec<Scored> = Vec::new();
-        for (i, m) in trained.iter().enumerate() {
+        // Two models at a time; each model's answers do not depend on the others'.
+        let done = AtomicUsize::new(0);
+        let evaluated = par_map(&trained, |m| -> anyhow::Result<_> {
             let mut agent = LearnedAgent::new(Arc::clone(&m.model)).with_name(m.name.clone());
-            let base = (i * samples.len()) as u64;
+            let mut last = 0usize;
             let preds = run_agent(&mut agent, &samples, dir, |j| {
-                bar.set_position(base + j as u64);
+                let d = done.fetch_add(j - last, Ordering::Relaxed) + j - last;
+                last = j;
+                bar.set_position(d as u64);
             })?;
             write_preds(
                 &a.out
@@ -534,23 +601,33 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
                     .join(format!("{}.jsonl", m.name)),
                 &preds,
             )?;
-            scored.push(score(&samples, &preds, MatcherPreset::AndroidControl)?);
-        }
+            let scored = score(&samples, &preds, MatcherPreset::AndroidControl)?;
+            Ok((scored, trusted_score(&samples, &preds)))
+        });
         bar.finish_and_clear();
+        let mut scored: Vec<Scored> = Vec::new();
+        let mut trusted = Vec::new();
+        for r in evaluated {
+            let (s, t) = r?;
+            scored.push(s);
+            trusted.push(t);
+        }
+        anyhow::ensure!(
+            scored.len() == trained.len(),
+            "an evaluation worker stopped early"
+        );
         let no_prior = &scored[1];
-        let rows = trained
-            .iter()
-            .zip(&scored)
-            .map(|(m, s)| {
-                let mixed = mixed_scores(s, no_prior);
-                RegimeResult {
-                    name: m.name.clone(),
-                    offline: OfflineReport::new(&m.name, &mixed, &boot),
-                    macro_f1: macro_f1_interval(&s.steps, &boot)
-                        .filter(|_| m.model.config.regime.states_decision()),
-                }
-            })
-            .collect();
+        let jobs: Vec<_> = trained.iter().zip(&scored).zip(trusted).collect();
+        let rows = par_map(&jobs, |((m, s), t)| {
+            let mixed = mixed_scores(s, no_prior);
+            let decides = m.model.config.regime.states_decision();
+            RegimeResult {
+                name: m.name.clone(),
+                offline: OfflineReport::new(&m.name, &mixed, &boot),
+                macro_f1: macro_f1_interval(&s.steps, &boot).filter(|_| decides),
+                trusted: t.clone().filter(|_| decides),
+            }
+        });
         splits.push(SplitData {
             title: title.to_string(),
             samples: samples.len(),
@@ -558,10 +635,9 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             rows,
         });
     }
-    timing.push(("offline evaluation".into(), t.elapsed().as_secs_f64()));
+    phases.end("offline evaluation");
 
     // 5. Online: the trained models act on the drifted apps B.
-    let t = Instant::now();
     let mut online = Vec::new();
     let mut online_no_prior = None;
     if a.tasks > 0 {
@@ -572,34 +648,70 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             ..OnlineConfig::default()
         };
         let bar = progress((test_apps.len() * (trained.len() - 1)) as u64, "online");
+        // Every (model, app) run alone, two at a time.
+        let jobs: Vec<(&Trained, &AppData)> = trained
+            .iter()
+            .skip(1)
+            .flat_map(|m| test_apps.iter().map(move |app| (m, app)))
+            .collect();
+        let results = par_map(&jobs, |(m, app)| -> anyhow::Result<_> {
+            let perturber = sage_perturb::Perturber::new(
+                &app.graph,
+                &app.priors,
+                sage_perturb::PerturbConfig::default(),
+            )?;
+            let trace = Arc::new(std::sync::Mutex::new(Vec::new()));
+            let agent = LearnedAgent::new(Arc::clone(&m.model))
+                .with_name(m.name.clone())
+                .with_trace(Arc::clone(&trace));
+            let mut make = || -> Box<dyn sage_eval::Agent> { Box::new(agent.clone()) };
+            let r = match sage_eval::evaluate_online(
+                &sage_eval::OnlineSetup {
+                    app_v2: &app.v2,
+                    graph_v1: &app.graph,
+                    priors: &app.priors,
+                    perturber: &perturber,
+                    describer: &sage_prior::XmlDescriber,
+                },
+                &mut make,
+                &ocfg,
+                |_, _| {},
+            ) {
+                Ok(r) => Some(r),
+                Err(sage_eval::EvalError::NoOnlineTask) => None,
+                Err(e) => return Err(e).with_context(|| format!("online on {}", app.package)),
+            };
+            bar.inc(1);
+            let steps = trace
+                .lock()
+                .map(|mut v| std::mem::take(&mut *v))
+                .unwrap_or_default();
+            Ok(r.map(|r| (r, steps)))
+        });
+        anyhow::ensure!(
+            results.len() == jobs.len(),
+            "an online worker stopped early"
+        );
+        let mut results = results.into_iter();
         for m in trained.iter().skip(1) {
             let mut runs: Vec<(String, OnlineReport)> = Vec::new();
+            // The episode log: every step each episode answered, in episode order.
+            let mut log = String::new();
             for app in test_apps {
-                let perturber = sage_perturb::Perturber::new(
-                    &app.graph,
-                    &app.priors,
-                    sage_perturb::PerturbConfig::default(),
-                )?;
-                let agent = LearnedAgent::new(Arc::clone(&m.model)).with_name(m.name.clone());
-                let mut make = || -> Box<dyn sage_eval::Agent> { Box::new(agent.clone()) };
-                match sage_eval::evaluate_online(
-                    &sage_eval::OnlineSetup {
-                        app_v2: &app.v2,
-                        graph_v1: &app.graph,
-                        priors: &app.priors,
-                        perturber: &perturber,
-                        describer: &sage_prior::XmlDescriber,
-                    },
-                    &mut make,
-                    &ocfg,
-                    |_, _| {},
-                ) {
-                    Ok(r) => runs.push((app.package.clone(), r)),
-                    Err(sage_eval::EvalError::NoOnlineTask) => {}
-                    Err(e) => return Err(e).with_context(|| format!("online on {}", app.package)),
+                if let Some((r, steps)) = results.next().transpose()?.flatten() {
+                    for mut s in steps {
+                        s["app"] = serde_json::json!(app.package);
+                        log.push_str(&serde_json::to_string(&s)?);
+                        log.push('\n');
+                    }
+                    runs.push((app.package.clone(), r));
                 }
-                bar.inc(1);
             }
+            let path = a
+                .out
+                .join("eval")
+                .join(format!("online_{}_steps.jsonl", m.name));
+            std::fs::write(&path, log).with_context(|| format!("writing {}", path.display()))?;
             if runs.is_empty() {
                 continue;
             }
@@ -620,20 +732,35 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
         }
         bar.finish_and_clear();
     }
-    timing.push(("online evaluation".into(), t.elapsed().as_secs_f64()));
+    phases.end("online evaluation");
 
     let seconds = start.elapsed().as_secs_f64();
+    let cpu_total = cpu_seconds().zip(cpu_start).map(|(a, b)| a - b);
     let rss = peak_rss_mib();
+    let cpu_text = |c: Option<f64>| c.map_or_else(|| "unknown".into(), |c| format!("{c:.1} s"));
     notes.insert(0, "Training steps per regime:\n".into());
     notes.push(String::new());
-    notes.push("Timing (wall clock, this run):\n".into());
-    for (what, s) in &timing {
-        notes.push(format!("- {what}: {s:.1} s"));
+    notes.push(
+        "Timing (this run; CPU is user + system time of all threads, so CPU / 2 is the \
+         wall time on two otherwise idle cores):\n"
+            .into(),
+    );
+    for (what, wall, cpu) in &phases.rows {
+        notes.push(format!(
+            "- {what}: {wall:.1} s wall, {} CPU",
+            cpu_text(*cpu)
+        ));
     }
     notes.push(format!(
-        "- total: {seconds:.1} s; peak resident memory {}",
+        "- total: {seconds:.1} s wall, {} CPU; peak resident memory {}",
+        cpu_text(cpu_total),
         rss.map_or_else(|| "unknown".into(), |m| format!("{m:.0} MiB"))
     ));
+    let timing: Vec<serde_json::Value> = phases
+        .rows
+        .iter()
+        .map(|(what, wall, cpu)| serde_json::json!({"phase": what, "wall_s": wall, "cpu_s": cpu}))
+        .collect();
     let table = ComparisonTable {
         config: cfg,
         splits,
@@ -648,6 +775,7 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
         "table": table,
         "timing": timing,
         "seconds": seconds,
+        "cpu_seconds": cpu_total,
         "peak_rss_mib": rss,
         "apps": apps.iter().map(|x| serde_json::json!({"seed": x.app_seed, "package": x.package,
             "priors": x.priors.len()})).collect::<Vec<_>>(),

@@ -499,18 +499,41 @@ fn run_episode(
     Ok(ep)
 }
 
-/// The action in the words of the dataset's history: `tap "Label"`, `type "x"`, ...
+/// The action in the words of the dataset's history (`action_text` of the exports):
+/// `tap "Label"`, `type "x" into "Field"`, `swipe up on "List"`, ... A control is named
+/// as the exports name an action's target: the label (text, content description, else
+/// resource id) of the smallest enabled control under the point that can take the
+/// action, so a history written online reads like one written from the graph.
 fn describe(tool: &ToolAction, screen: &Screen) -> String {
-    let label_at =
-        |x: i32, y: i32| -> Option<String> { crate::agents::control_label_at(screen, x, y) };
+    let q = |s: String| s.trim().replace('"', "'");
+    let node_at = |x: i32, y: i32, fits: &dyn Fn(&sage_graph::Node) -> bool| {
+        screen
+            .nodes
+            .iter()
+            .filter(|n| {
+                n.flags.enabled
+                    && n.flags.visible_to_user != Some(false)
+                    && n.bounds.area() > 0
+                    && n.bounds.contains(x, y)
+                    && fits(n)
+            })
+            .min_by_key(|n| n.bounds.area())
+            .map(|n| q(n.label()))
+            .filter(|l| !l.is_empty())
+    };
+    let tappable = |n: &sage_graph::Node| {
+        n.flags.clickable || n.flags.checkable || n.class.ends_with("EditText")
+    };
     match tool {
-        ToolAction::Click { coordinate } => label_at(coordinate[0], coordinate[1])
+        ToolAction::Click { coordinate } => node_at(coordinate[0], coordinate[1], &tappable)
             .map_or_else(|| "tap the screen".to_string(), |l| format!("tap \"{l}\"")),
-        ToolAction::LongPress { coordinate, .. } => label_at(coordinate[0], coordinate[1])
-            .map_or_else(
-                || "long press the screen".to_string(),
-                |l| format!("long press \"{l}\""),
-            ),
+        ToolAction::LongPress { coordinate, .. } => node_at(coordinate[0], coordinate[1], &|n| {
+            n.flags.long_clickable || tappable(n)
+        })
+        .map_or_else(
+            || "long press the screen".to_string(),
+            |l| format!("long press \"{l}\""),
+        ),
         ToolAction::Swipe {
             coordinate: a,
             coordinate2: b,
@@ -523,9 +546,23 @@ fn describe(tool: &ToolAction, screen: &Screen) -> String {
             } else {
                 "down"
             };
-            format!("swipe {dir}")
+            match node_at(a[0], a[1], &|n| n.flags.scrollable) {
+                Some(l) => format!("swipe {dir} on \"{l}\""),
+                None => format!("swipe {dir}"),
+            }
         }
-        ToolAction::Type { text } => format!("type \"{}\"", text.replace('"', "'")),
+        ToolAction::Type { text } => {
+            let field = screen
+                .nodes
+                .iter()
+                .find(|n| n.flags.focused && n.class.ends_with("EditText"))
+                .map(|n| q(n.label()))
+                .filter(|l| !l.is_empty());
+            match field {
+                Some(l) => format!("type \"{}\" into \"{l}\"", q(text.clone())),
+                None => format!("type \"{}\"", q(text.clone())),
+            }
+        }
         ToolAction::SystemButton { button } => format!("press {button}"),
         ToolAction::Open { text } => format!("open {text}"),
         ToolAction::Wait { .. } => "wait".into(),

@@ -2,7 +2,7 @@
 //! format, so the standard parser and scorers read it like any model.
 
 use std::fmt::Write as _;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use sage_eval::{Agent, ModelInput, render_decision, render_tool_call};
 use sage_graph::Screen;
@@ -17,13 +17,26 @@ use crate::model::Model;
 pub struct LearnedAgent {
     model: Arc<Model>,
     name: String,
+    trace: Option<Arc<Mutex<Vec<serde_json::Value>>>>,
 }
 
 impl LearnedAgent {
     /// The agent of `model`, named `learned-<regime>` in reports.
     pub fn new(model: Arc<Model>) -> Self {
         let name = format!("learned-{}", model.config.regime);
-        LearnedAgent { model, name }
+        LearnedAgent {
+            model,
+            name,
+            trace: None,
+        }
+    }
+
+    /// Records every step answered through [`Agent::respond`] into `sink` (goal,
+    /// history, the prior's goal, the screen's element count, the response): the
+    /// episode log of an online run. Clones share the sink.
+    pub fn with_trace(mut self, sink: Arc<Mutex<Vec<serde_json::Value>>>) -> Self {
+        self.trace = Some(sink);
+        self
     }
 
     /// Names the agent in reports.
@@ -41,24 +54,28 @@ impl LearnedAgent {
             ex.prior = None;
         }
         let f = featurize(&ex);
-        let (best, rel) = self
+        let pred = self
             .model
-            .predict(&f)
+            .predict_full(&f)
             .map_err(|e| sage_eval::EvalError::Agent {
                 agent: self.name.clone(),
                 message: e.to_string(),
             })?;
-        let (tool, text) = f.candidates[best].render(&ex);
+        let rel = pred.reliability;
+        let (tool, text) = f.candidates[pred.best].render(&ex);
         let mut out = String::with_capacity(256);
         let decision = match (&ex.prior, regime.states_decision()) {
             (Some(p), true) => {
                 let k = (0..3).fold(0, |b, i| if rel[i] > rel[b] { i } else { b });
                 let r = Reliability::ALL[k];
+                // FOLLOW trusts every step and IGNORE none, as the dataset's answers
+                // state them; PARTIAL lists the steps the learned trust head keeps.
                 let trusted: Vec<usize> = match r {
                     Reliability::Follow => (0..p.steps.len()).collect(),
-                    // The model has no per-step head: PARTIAL names no step, and the
-                    // action says which one it used.
-                    Reliability::Partial | Reliability::Ignore => Vec::new(),
+                    Reliability::Partial => (0..p.steps.len())
+                        .filter(|&j| pred.trust.get(j).is_some_and(|t| *t > 0.5))
+                        .collect(),
+                    Reliability::Ignore => Vec::new(),
                 };
                 Some((r, trusted, rel[k]))
             }
@@ -94,6 +111,21 @@ impl Agent for LearnedAgent {
     }
 
     fn respond(&mut self, input: &ModelInput, screen: &Screen) -> sage_eval::Result<String> {
-        self.answer(&Example::from_input(input, screen))
+        let ex = Example::from_input(input, screen);
+        let response = self.answer(&ex)?;
+        if let Some(sink) = &self.trace {
+            let line = serde_json::json!({
+                "goal": ex.goal,
+                "history": ex.history,
+                "prior_goal": ex.prior.as_ref().map(|p| p.goal.clone()),
+                "elements": ex.elements.len(),
+                "screen": format!("{}x{}", ex.width, ex.height),
+                "response": response,
+            });
+            if let Ok(mut v) = sink.lock() {
+                v.push(line);
+            }
+        }
+        Ok(response)
     }
 }

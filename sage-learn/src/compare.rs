@@ -3,18 +3,20 @@
 //! model's, the Macro-F1 interval, and the table itself. The binary (`sage learn
 //! compare`) drives them and times them; nothing here reads a clock.
 
+use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sage_eval::{
-    BootstrapConfig, CONDITIONS, Interval, NO_PRIOR, OfflineReport, OnlineReport, Scored,
-    StepScore, markdown_table, percentile_interval, reliability_metrics,
+    BootstrapConfig, CONDITIONS, Interval, NO_PRIOR, OfflineReport, OnlineReport, Prediction,
+    Scored, StepScore, TestSample, markdown_table, parse_response, percentile_interval,
+    reliability_metrics,
 };
 use sage_explore::{DriftSettings, Policy, SimApp, SimRunSettings, explore_sim};
 use sage_graph::UiGraph;
-use sage_perturb::{PerturbConfig, PerturbedPrior, Perturber};
+use sage_perturb::{PerturbConfig, PerturbedPrior, Perturber, Reliability};
 use sage_prior::{BuildConfig, Prior, XmlDescriber, build_priors};
 use serde::Serialize;
 
@@ -145,6 +147,52 @@ pub fn macro_f1_interval(steps: &[StepScore], cfg: &BootstrapConfig) -> Option<I
     Some(Interval { estimate, lo, hi })
 }
 
+/// How well the trusted step indices of PARTIAL answers match the sample's truth.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrustedScore {
+    /// Samples whose truth is PARTIAL and whose answer says PARTIAL.
+    pub samples: usize,
+    /// Share of those whose trusted set is exactly the truth's.
+    pub exact: f64,
+    /// Mean Jaccard similarity of the answer's and the truth's trusted sets.
+    pub jaccard: f64,
+}
+
+/// Scores the trusted steps of the answers (parsed by the standard parser) against
+/// the samples' truth, over the samples both label PARTIAL; `None` when there are none.
+pub fn trusted_score(samples: &[TestSample], preds: &[Prediction]) -> Option<TrustedScore> {
+    let by_id: std::collections::HashMap<&str, &Prediction> =
+        preds.iter().map(|p| (p.id.as_str(), p)).collect();
+    let (mut n, mut exact, mut jac) = (0usize, 0usize, 0.0f64);
+    for s in samples {
+        if s.truth.label != Some(Reliability::Partial) {
+            continue;
+        }
+        let Some(p) = by_id.get(s.id.as_str()) else {
+            continue;
+        };
+        let r = parse_response(&p.response);
+        if r.reliability != Some(Reliability::Partial) {
+            continue;
+        }
+        let got: BTreeSet<usize> = r.trusted.unwrap_or_default().into_iter().collect();
+        let want: BTreeSet<usize> = s.truth.trusted.iter().copied().collect();
+        n += 1;
+        exact += usize::from(got == want);
+        let union = got.union(&want).count();
+        jac += if union == 0 {
+            1.0
+        } else {
+            got.intersection(&want).count() as f64 / union as f64
+        };
+    }
+    (n > 0).then(|| TrustedScore {
+        samples: n,
+        exact: exact as f64 / n as f64,
+        jaccard: jac / n as f64,
+    })
+}
+
 /// One model's results on one test split.
 #[derive(Clone, Debug, Serialize)]
 pub struct RegimeResult {
@@ -154,6 +202,8 @@ pub struct RegimeResult {
     pub offline: OfflineReport,
     /// Reliability Macro-F1 with its interval (models that state decisions).
     pub macro_f1: Option<Interval>,
+    /// Trusted steps of the PARTIAL answers (models that state decisions).
+    pub trusted: Option<TrustedScore>,
 }
 
 /// One split's offline results and, optionally, online results on drifted apps.
@@ -256,6 +306,27 @@ pub fn comparison_table(t: &ComparisonTable) -> String {
         s.push_str("\n### Reliability Macro-F1 (%, 95 % bootstrap interval)\n\n| Model | Macro-F1 |\n|---|---:|\n");
         for r in &split.rows {
             let _ = writeln!(s, "| {} | {} |", r.name, interval(r.macro_f1.as_ref()));
+        }
+        s.push_str(
+            "\n### Trusted steps of PARTIAL answers (samples labelled and answered PARTIAL)\n\n\
+             | Model | Samples | Exact set (%) | Mean Jaccard (%) |\n|---|---:|---:|---:|\n",
+        );
+        for r in &split.rows {
+            match &r.trusted {
+                Some(t) => {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {:.1} | {:.1} |",
+                        r.name,
+                        t.samples,
+                        t.exact * 100.0,
+                        t.jaccard * 100.0
+                    );
+                }
+                None => {
+                    let _ = writeln!(s, "| {} | 0 | - | - |", r.name);
+                }
+            }
         }
         s.push('\n');
     }

@@ -25,13 +25,19 @@ const CROSS_BAG: usize = 32;
 const CLASS_BAG: usize = 8;
 
 /// Number of numeric context features before the bags.
-const CTX_NUM: usize = 26;
+const CTX_NUM: usize = 34;
 /// Length of a context vector.
 pub const CTX_DIM: usize = CTX_NUM + 2 * BAG + BAG;
 /// Number of numeric candidate features before the bags.
 const CAND_NUM: usize = 40;
 /// Length of a candidate vector.
 pub const CAND_DIM: usize = CAND_NUM + LABEL_BAG + CLASS_BAG + CROSS_BAG;
+/// Number of numeric features of a prior step before its bag.
+const STEP_NUM: usize = 26;
+/// Width of a prior step's bag of words.
+const STEP_BAG: usize = 16;
+/// Length of a prior-step vector (the trust head's input besides the context).
+pub const STEP_DIM: usize = STEP_NUM + STEP_BAG;
 
 /// A swipe direction.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -199,6 +205,16 @@ pub struct Featurized {
     pub cand: Vec<f32>,
     /// `CTX_DIM` values.
     pub ctx: Vec<f32>,
+    /// `prior steps x STEP_DIM`, row-major: one row per step of the shown prior (none
+    /// without a prior).
+    pub steps: Vec<f32>,
+}
+
+impl Featurized {
+    /// Steps of the shown prior.
+    pub fn prior_steps(&self) -> usize {
+        self.steps.len() / STEP_DIM
+    }
 }
 
 /// Lower-cased words, a trailing plural `s` dropped.
@@ -253,9 +269,9 @@ struct Said {
     typed: Option<String>,
 }
 
-fn said(s: &str) -> Said {
-    let t = s.trim_start().to_lowercase();
-    let kind = if t.starts_with("long press") {
+/// The verb kind a plain-words action starts with.
+fn verb_kind(t: &str) -> Option<usize> {
+    if t.starts_with("long press") {
         Some(KIND_LONG)
     } else if t.starts_with("tap") || t.starts_with("click") {
         Some(KIND_TAP)
@@ -269,7 +285,19 @@ fn said(s: &str) -> Said {
         Some(KIND_STOP)
     } else {
         None
-    };
+    }
+}
+
+/// Reads an action in plain words: a history entry (`tap "Profile"`) or a prior step,
+/// whose action may sit between a state before and after (`On the Home screen; tap
+/// "Profile"; the Profile screen opens`): the part that starts with a verb is read.
+fn said(whole: &str) -> Said {
+    let s = whole
+        .split("; ")
+        .find(|p| verb_kind(&p.trim_start().to_lowercase()).is_some())
+        .unwrap_or(whole);
+    let t = s.trim_start().to_lowercase();
+    let kind = verb_kind(&t);
     let dir = Dir::ALL
         .into_iter()
         .find(|d| t.split_whitespace().nth(1) == Some(d.word()));
@@ -388,6 +416,27 @@ pub fn featurize(ex: &Example) -> Featurized {
         }
     }
     ctx[5] = h as f32 / 10.0;
+    // The screen against the goal and the last action, with or without a prior: what
+    // tells a finished task (stop) from one under way.
+    let best = |keep: &dyn Fn(&Element) -> bool| {
+        ex.elements
+            .iter()
+            .zip(&el_tokens)
+            .filter(|(e, _)| keep(e))
+            .map(|(_, t)| coverage(&goal, t))
+            .fold(0.0, f32::max)
+    };
+    ctx[26] = best(&|_| true);
+    ctx[27] = best(&|e| !e.clickable);
+    ctx[28] = best(&|e| e.clickable);
+    let screen_words: BTreeSet<String> = el_tokens.iter().flatten().cloned().collect();
+    ctx[29] = coverage(&goal, &screen_words);
+    if let Some(last) = hist.last() {
+        ctx[30] = coverage(&goal, &last.tokens);
+        ctx[31] = coverage(&last.tokens, &goal);
+        ctx[32] = b(!last.label.is_empty() && labels.contains(&last.label));
+    }
+    ctx[33] = (ex.elements.len() as f32 / 50.0).min(2.0);
     bag(&mut ctx[CTX_NUM + 2 * BAG..], 3, &goal);
 
     // Candidates.
@@ -423,6 +472,8 @@ pub fn featurize(ex: &Example) -> Featurized {
     }
     candidates.push(Candidate::Back);
     candidates.push(Candidate::Stop);
+
+    let step_rows = step_features(ex, &goal, &hist, &steps, &labels, &el_tokens);
 
     let n_el = ex.elements.len().max(1) as f32;
     let mut cand = vec![0.0f32; candidates.len() * CAND_DIM];
@@ -510,7 +561,63 @@ pub fn featurize(ex: &Example) -> Featurized {
         candidates,
         cand,
         ctx,
+        steps: step_rows,
     }
+}
+
+/// One row per prior step: where it stands against the history (done, next, ahead),
+/// whether its control is on the screen or in the history, how its words meet the
+/// task's goal and the prior's, its verb, and a bag of its words. What the trust head
+/// reads to say which steps still hold; nothing here names an operator.
+fn step_features(
+    ex: &Example,
+    goal: &BTreeSet<String>,
+    hist: &[Said],
+    steps: &[Said],
+    labels: &[String],
+    el_tokens: &[BTreeSet<String>],
+) -> Vec<f32> {
+    let Some(p) = &ex.prior else {
+        return Vec::new();
+    };
+    let (h, l) = (hist.len(), steps.len());
+    let pg = tokens(&p.goal);
+    let mut out = vec![0.0f32; l * STEP_DIM];
+    for (j, s) in steps.iter().enumerate() {
+        let f = &mut out[j * STEP_DIM..(j + 1) * STEP_DIM];
+        let on_screen = !s.label.is_empty() && labels.contains(&s.label);
+        f[0] = 1.0;
+        f[1] = b(on_screen);
+        f[2] = el_tokens
+            .iter()
+            .map(|t| jaccard(t, &s.tokens))
+            .fold(0.0, f32::max);
+        f[3] = b(!s.label.is_empty() && hist.iter().any(|x| x.label == s.label));
+        f[4] = b(j < h);
+        f[5] = b(j == h);
+        f[6] = b(j > h);
+        f[7] = ((j as f32 - h as f32) / 5.0).clamp(-1.0, 1.0);
+        f[8] = b(hist.get(j).is_some_and(|x| x.label == s.label));
+        f[9] = coverage(goal, &s.tokens);
+        f[10] = jaccard(&s.tokens, goal);
+        f[11] = b(j + 1 == l);
+        f[12] = j as f32 / l as f32;
+        f[13 + s.kind.unwrap_or(KINDS)] = 1.0;
+        f[20] = b(s.label.is_empty());
+        f[21] = b(j > 0 && steps[j - 1].label == s.label);
+        f[22] = steps
+            .iter()
+            .enumerate()
+            .filter(|(k, o)| *k != j && o.label == s.label)
+            .count() as f32
+            / l as f32;
+        f[23] = coverage(&s.tokens, &pg);
+        f[24] = coverage(&pg, &s.tokens);
+        f[25] = b(hist.get(j).is_some_and(|x| x.kind == s.kind));
+        let words = p.steps.get(j).map(|t| tokens(t)).unwrap_or_default();
+        bag(&mut f[STEP_NUM..], 7, &words);
+    }
+    out
 }
 
 /// Indices of the candidates that carry out `tool` (the matcher's sense: a tap on the

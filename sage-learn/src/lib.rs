@@ -55,13 +55,13 @@ mod train;
 
 pub use agent::LearnedAgent;
 pub use compare::{
-    AppData, CompareConfig, ComparisonTable, RegimeResult, SplitData, TableLine, build_app_data,
-    comparison_table, macro_f1_interval, mixed_scores,
+    AppData, CompareConfig, ComparisonTable, RegimeResult, SplitData, TableLine, TrustedScore,
+    build_app_data, comparison_table, macro_f1_interval, mixed_scores, trusted_score,
 };
 pub use error::{LearnError, Result};
 pub use example::{Answer, Element, Example, Record, read_training_records};
-pub use features::{CAND_DIM, CTX_DIM, Candidate, Dir, Featurized, featurize, positives};
-pub use model::{CONFIG_FILE, MODEL_FORMAT_VERSION, Model, ModelConfig, WEIGHTS_FILE};
+pub use features::{CAND_DIM, CTX_DIM, Candidate, Dir, Featurized, STEP_DIM, featurize, positives};
+pub use model::{CONFIG_FILE, MODEL_FORMAT_VERSION, Model, ModelConfig, Prediction, WEIGHTS_FILE};
 pub use train::{
     Prepared, Progress, Regime, TrainConfig, TrainExample, TrainReport, mean_loss, prepare, train,
 };

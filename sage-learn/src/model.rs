@@ -12,11 +12,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{LearnError, Result};
-use crate::features::{CAND_DIM, CTX_DIM, Featurized};
+use crate::features::{CAND_DIM, CTX_DIM, Featurized, STEP_DIM};
 use crate::train::Regime;
 
 /// Version of `model.json`.
-pub const MODEL_FORMAT_VERSION: u32 = 1;
+pub const MODEL_FORMAT_VERSION: u32 = 2;
 /// The weights file of a model folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// The config file of a model folder.
@@ -33,9 +33,12 @@ pub struct ModelConfig {
     pub cand_dim: usize,
     /// Width of the context features.
     pub ctx_dim: usize,
+    /// Width of a prior step's features (the trust head).
+    #[serde(default)]
+    pub step_dim: usize,
     /// Hidden width of the candidate scorer.
     pub hidden: usize,
-    /// Hidden width of the reliability head.
+    /// Hidden width of the reliability head and of the per-step trust head.
     pub rel_hidden: usize,
     /// Seed of the initial weights and the batch order.
     pub seed: u64,
@@ -48,7 +51,7 @@ pub struct ModelConfig {
 }
 
 /// Names of the weight tensors, in a fixed order.
-const NAMES: [&str; 10] = [
+const NAMES: [&str; 14] = [
     "cand1.weight",
     "cand1.bias",
     "cand2.weight",
@@ -59,7 +62,22 @@ const NAMES: [&str; 10] = [
     "rel1.bias",
     "rel_out.weight",
     "rel_out.bias",
+    "trust1.weight",
+    "trust1.bias",
+    "trust_out.weight",
+    "trust_out.bias",
 ];
+
+/// What the network says about one step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prediction {
+    /// Index of the best candidate (the first on ties).
+    pub best: usize,
+    /// FOLLOW, PARTIAL, IGNORE probabilities.
+    pub reliability: [f32; 3],
+    /// Per step of the shown prior, the probability that it still holds.
+    pub trust: Vec<f32>,
+}
 
 /// The network and its weights.
 #[derive(Debug)]
@@ -77,6 +95,10 @@ pub(crate) struct Batch {
     pub ctx: Tensor,
     /// `[B, K]`: 0 for real candidates, -1e9 for padding.
     pub mask: Tensor,
+    /// `[B, L, STEP_DIM]`: the prior steps, padded to the longest prior (L >= 1).
+    pub steps: Tensor,
+    /// L.
+    pub max_steps: usize,
 }
 
 impl Batch {
@@ -91,11 +113,20 @@ impl Batch {
         let mut cand = vec![0.0f32; b * k * CAND_DIM];
         let mut ctx = Vec::with_capacity(b * CTX_DIM);
         let mut mask = vec![-1e9f32; b * k];
+        let l = items
+            .iter()
+            .map(|f| f.prior_steps())
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let mut steps = vec![0.0f32; b * l * STEP_DIM];
         for (i, f) in items.iter().enumerate() {
             let n = f.candidates.len();
             cand[i * k * CAND_DIM..i * k * CAND_DIM + n * CAND_DIM].copy_from_slice(&f.cand);
             ctx.extend_from_slice(&f.ctx);
             mask[i * k..i * k + n].fill(0.0);
+            let m = f.prior_steps();
+            steps[i * l * STEP_DIM..i * l * STEP_DIM + m * STEP_DIM].copy_from_slice(&f.steps);
         }
         let dev = &Device::Cpu;
         Ok((
@@ -103,6 +134,8 @@ impl Batch {
                 cand: Tensor::from_vec(cand, (b, k, CAND_DIM), dev)?,
                 ctx: Tensor::from_vec(ctx, (b, CTX_DIM), dev)?,
                 mask: Tensor::from_vec(mask, (b, k), dev)?,
+                steps: Tensor::from_vec(steps, (b, l, STEP_DIM), dev)?,
+                max_steps: l,
             },
             k,
         ))
@@ -132,6 +165,8 @@ impl Model {
             (1, config.hidden),
             (config.rel_hidden, config.ctx_dim),
             (3, config.rel_hidden),
+            (config.rel_hidden, config.step_dim + config.ctx_dim),
+            (1, config.rel_hidden),
         ];
         let mut vars = Vec::with_capacity(NAMES.len());
         for (out, inp) in shapes {
@@ -154,9 +189,9 @@ impl Model {
         )
     }
 
-    /// Candidate log-probabilities `[B, K]` (padding at about -1e9) and reliability
-    /// logits `[B, 3]` (FOLLOW, PARTIAL, IGNORE).
-    pub(crate) fn forward(&self, batch: &Batch) -> Result<(Tensor, Tensor)> {
+    /// Candidate log-probabilities `[B, K]` (padding at about -1e9), reliability
+    /// logits `[B, 3]` (FOLLOW, PARTIAL, IGNORE) and per-step trust logits `[B, L]`.
+    pub(crate) fn forward(&self, batch: &Batch) -> Result<(Tensor, Tensor, Tensor)> {
         let (batch_size, candidates, _) = batch.cand.dims3()?;
         let ctx =
             batch
@@ -171,13 +206,29 @@ impl Model {
         let logp = candle_nn::ops::log_softmax(&scores, D::Minus1)?;
         let rel_hidden = self.linear(3).forward(&batch.ctx)?.relu()?;
         let rel = self.linear(4).forward(&rel_hidden)?;
-        Ok((logp, rel))
+        let l = batch.max_steps;
+        let step_ctx =
+            batch
+                .ctx
+                .unsqueeze(1)?
+                .broadcast_as((batch_size, l, self.config.ctx_dim))?;
+        let step_in = Tensor::cat(&[&batch.steps, &step_ctx], 2)?;
+        let trust_hidden = self.linear(5).forward(&step_in)?.relu()?;
+        let trust = self.linear(6).forward(&trust_hidden)?.squeeze(2)?;
+        Ok((logp, rel, trust))
     }
 
     /// The best candidate of one step and the reliability probabilities.
     pub fn predict(&self, f: &Featurized) -> Result<(usize, [f32; 3])> {
+        let p = self.predict_full(f)?;
+        Ok((p.best, p.reliability))
+    }
+
+    /// The best candidate, the reliability probabilities and, per prior step, the
+    /// probability that the step is still trusted.
+    pub fn predict_full(&self, f: &Featurized) -> Result<Prediction> {
         let (batch, _) = Batch::new(&[f])?;
-        let (logp, rel) = self.forward(&batch)?;
+        let (logp, rel, trust) = self.forward(&batch)?;
         let scores: Vec<f32> = logp.squeeze(0)?.to_vec1()?;
         // The first best on ties.
         let mut best = 0;
@@ -189,7 +240,12 @@ impl Model {
         let p: Vec<f32> = candle_nn::ops::softmax(&rel, D::Minus1)?
             .squeeze(0)?
             .to_vec1()?;
-        Ok((best, [p[0], p[1], p[2]]))
+        let trust: Vec<f32> = candle_nn::ops::sigmoid(&trust)?.squeeze(0)?.to_vec1()?;
+        Ok(Prediction {
+            best,
+            reliability: [p[0], p[1], p[2]],
+            trust: trust.into_iter().take(f.prior_steps()).collect(),
+        })
     }
 
     /// Writes `model.safetensors` and `model.json` into `dir` (created).
@@ -232,10 +288,10 @@ impl Model {
                 config.format_version
             )));
         }
-        if config.cand_dim != CAND_DIM || config.ctx_dim != CTX_DIM {
+        if config.cand_dim != CAND_DIM || config.ctx_dim != CTX_DIM || config.step_dim != STEP_DIM {
             return Err(bad(format!(
-                "features {}+{} wide; this build computes {CAND_DIM}+{CTX_DIM}",
-                config.cand_dim, config.ctx_dim
+                "features {}+{}+{} wide; this build computes {CAND_DIM}+{CTX_DIM}+{STEP_DIM}",
+                config.cand_dim, config.ctx_dim, config.step_dim
             )));
         }
         if config.hidden == 0 || config.rel_hidden == 0 {

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{LearnError, Result};
 use crate::example::Record;
-use crate::features::{CAND_DIM, CTX_DIM, Featurized, featurize, positives};
+use crate::features::{CAND_DIM, CTX_DIM, Featurized, STEP_DIM, featurize, positives};
 use crate::model::{Batch, MODEL_FORMAT_VERSION, Model, ModelConfig};
 
 /// What the model is trained on: the paper's three regimes differ only in the data.
@@ -146,6 +146,9 @@ pub struct TrainExample {
     pub positives: Vec<usize>,
     /// The reliability target (0 FOLLOW, 1 PARTIAL, 2 IGNORE), regime `sage` only.
     pub decision: Option<u32>,
+    /// Per prior step, whether the answer lists it as trusted (1) or not (0); with the
+    /// decision, regime `sage` only.
+    pub trusted: Option<Vec<f32>>,
 }
 
 /// What [`prepare`] kept and why the rest was left out.
@@ -199,10 +202,16 @@ pub fn prepare(records: &[Record], regime: Regime) -> (Vec<TrainExample>, Prepar
         } else {
             None
         };
+        let trusted = decision.map(|_| {
+            (0..f.prior_steps())
+                .map(|j| f32::from(u8::from(r.answer.trusted.contains(&j))))
+                .collect()
+        });
         out.push(TrainExample {
             features: f,
             positives: pos,
             decision,
+            trusted,
         });
     }
     st.kept = out.len();
@@ -234,7 +243,7 @@ pub struct TrainReport {
 fn batch_loss(model: &Model, items: &[&TrainExample], rel_weight: f32) -> Result<Tensor> {
     let feats: Vec<&Featurized> = items.iter().map(|e| &e.features).collect();
     let (batch, k) = Batch::new(&feats)?;
-    let (logp, rel) = model.forward(&batch)?;
+    let (logp, rel, trust) = model.forward(&batch)?;
     let b = items.len();
     let mut pos = vec![-1e9f32; b * k];
     for (i, e) in items.iter().enumerate() {
@@ -259,7 +268,29 @@ fn batch_loss(model: &Model, items: &[&TrainExample], rel_weight: f32) -> Result
     let onehot = Tensor::from_vec(onehot, (b, 3), &Device::Cpu)?;
     let lr = candle_nn::ops::log_softmax(&rel, D::Minus1)?;
     let rel_loss = ((lr * onehot)?.sum_all()?.neg()? / n as f64)?;
-    Ok((action + (rel_loss * f64::from(rel_weight))?)?)
+    // Per-step trust: binary cross-entropy on the logits over the real steps of the
+    // examples that carry the target, softplus(x) - t x written stably.
+    let l = batch.max_steps;
+    let mut target = vec![0.0f32; b * l];
+    let mut weight = vec![0.0f32; b * l];
+    let mut m = 0usize;
+    for (i, e) in items.iter().enumerate() {
+        if let Some(t) = &e.trusted {
+            target[i * l..i * l + t.len()].copy_from_slice(t);
+            weight[i * l..i * l + t.len()].fill(1.0);
+            m += t.len();
+        }
+    }
+    let mut loss = (action + (rel_loss * f64::from(rel_weight))?)?;
+    if m > 0 {
+        let target = Tensor::from_vec(target, (b, l), &Device::Cpu)?;
+        let weight = Tensor::from_vec(weight, (b, l), &Device::Cpu)?;
+        let softplus = (trust.relu()? + ((trust.abs()?.neg()?.exp()? + 1.0)?.log()?))?;
+        let bce = (softplus - (&trust * &target)?)?;
+        let trust_loss = ((bce * weight)?.sum_all()? / m as f64)?;
+        loss = (loss + (trust_loss * f64::from(rel_weight))?)?;
+    }
+    Ok(loss)
 }
 
 /// Trains a fresh model on `examples`. Same examples and config give the same weights.
@@ -292,6 +323,7 @@ fn train_in_pool(
         regime: cfg.regime,
         cand_dim: CAND_DIM,
         ctx_dim: CTX_DIM,
+        step_dim: STEP_DIM,
         hidden: cfg.hidden,
         rel_hidden: cfg.rel_hidden,
         seed: cfg.seed,

@@ -101,6 +101,7 @@ fn training_reduces_the_loss() {
         regime: Regime::Sage,
         cand_dim: sage_learn::CAND_DIM,
         ctx_dim: sage_learn::CTX_DIM,
+        step_dim: sage_learn::STEP_DIM,
         hidden: cfg.hidden,
         rel_hidden: cfg.rel_hidden,
         seed: cfg.seed,
@@ -316,4 +317,100 @@ fn exported_datasets_train_and_score() {
     );
     let acc = scored.steps.iter().filter(|s| s.correct).count() as f64 / scored.steps.len() as f64;
     assert!(acc > 0.3, "accuracy {acc}");
+}
+
+/// PARTIAL steps whose trusted steps are the ones whose control is on the screen: the
+/// trust head learns to list them, and the answer states them.
+#[test]
+fn partial_answers_list_the_steps_the_trust_head_keeps() {
+    let recs: Vec<Record> = (0..64)
+        .map(|i| {
+            let on: Vec<&str> = (0..4).map(|j| WORDS[(i + j * 5) % WORDS.len()]).collect();
+            let off = WORDS[(i + 21) % WORDS.len()];
+            let elements: Vec<Element> = on
+                .iter()
+                .enumerate()
+                .map(|(j, l)| element(l, 200 + 150 * j as i32))
+                .collect();
+            // The missing step sits at a position that changes with i.
+            let gap = i % 3;
+            let mut steps: Vec<String> = vec![
+                format!("tap \"{}\"", on[0]),
+                format!("tap \"{}\"", on[1]),
+                format!("tap \"{}\"", on[2]),
+            ];
+            steps[gap] = format!("tap \"{off}\"");
+            let trusted: Vec<usize> = (0..3).filter(|&j| j != gap).collect();
+            let target = &elements[usize::from(gap == 0)];
+            Record {
+                example: Example {
+                    goal: format!("Open {} in Settings", on[2]),
+                    history: vec![],
+                    prior: Some(PromptPrior {
+                        goal: format!("Open {} in Settings", on[2]),
+                        steps,
+                    }),
+                    elements: elements.clone(),
+                    coords: CoordSystem::Abs,
+                    width: 1080,
+                    height: 2400,
+                },
+                answer: Answer {
+                    tool: ToolAction::Click {
+                        coordinate: [target.x, target.y],
+                    },
+                    decision: Some(Reliability::Partial),
+                    trusted,
+                },
+            }
+        })
+        .collect();
+    let (ex, _) = prepare(&recs[..48], Regime::Sage);
+    assert!(
+        ex.iter()
+            .all(|e| e.trusted.as_ref().is_some_and(|t| t.len() == 3))
+    );
+    let cfg = TrainConfig {
+        epochs: 30,
+        ..small()
+    };
+    let (model, _) = train(&ex, &cfg, |_| {}).unwrap();
+    let agent = LearnedAgent::new(std::sync::Arc::new(model));
+    let mut right = 0;
+    for r in &recs[48..] {
+        let parsed = parse_response(&agent.answer(&r.example).unwrap());
+        assert_eq!(parsed.reliability, Some(Reliability::Partial));
+        right += usize::from(parsed.trusted.as_deref() == Some(r.answer.trusted.as_slice()));
+    }
+    assert!(
+        right >= 14,
+        "{right} of 16 held-out PARTIAL answers list the right steps"
+    );
+}
+
+/// The model reads positions relative to the screenshot: a screen exported at another
+/// size (the exports' resized 560x1008 against a 1080x1920 device online) gives the same
+/// features, and the answer's point lands on the same element in that screen's pixels.
+#[test]
+fn features_do_not_depend_on_the_screenshot_size() {
+    let r = &records(1)[0];
+    let mut small_ex = r.example.clone();
+    small_ex.width /= 2;
+    small_ex.height /= 2;
+    for e in &mut small_ex.elements {
+        e.x /= 2;
+        e.y /= 2;
+    }
+    let (a, b) = (
+        sage_learn::featurize(&r.example),
+        sage_learn::featurize(&small_ex),
+    );
+    assert_eq!(a.candidates, b.candidates);
+    assert_eq!(a.ctx, b.ctx);
+    let close = a
+        .cand
+        .iter()
+        .zip(&b.cand)
+        .all(|(x, y)| (x - y).abs() < 1e-2);
+    assert!(close, "candidate features change with the screenshot size");
 }

@@ -32,11 +32,14 @@ pub(super) struct OnlineSuiteArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Agents, comma-separated (no-prior, blind-follow, gated, vlm: a model through the
-    /// --vlm-* flags, which needs --out).
+    /// --vlm-* flags, which needs --out; learned: a model of `sage learn train`, see
+    /// --model).
     #[arg(long, value_delimiter = ',', default_value = "blind-follow,gated")]
     agents: Vec<String>,
     #[command(flatten)]
     vlm: crate::vlm::AgentVlmArgs,
+    #[command(flatten)]
+    learned: crate::cmd_learn::LearnedModelArgs,
     /// The model's response cache and vlm_log.jsonl (needed with the vlm agent).
     #[arg(long, value_name = "DIR")]
     out: Option<std::path::PathBuf>,
@@ -119,7 +122,13 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
         a.out.as_deref(),
         "--agents vlm",
     )?;
-    for agent in &agents {
+    // The learned agent: one model for every app and episode.
+    let learned = if agents.contains(&AgentChoice::Learned) {
+        Some(a.learned.agent()?)
+    } else {
+        None
+    };
+    for agent in agents.iter().filter(|x| **x != AgentChoice::Learned) {
         // Fail on an agent that cannot be built before any work.
         drop(agent.build_online(model.as_ref(), &a.vlm)?);
     }
@@ -161,7 +170,10 @@ pub(super) fn run(a: &OnlineSuiteArgs) -> anyhow::Result<Outcome> {
             sage_perturb::Perturber::new(graph, &priors, sage_perturb::PerturbConfig::default())?;
         for (k, agent) in agents.iter().enumerate() {
             // Built once above, so building again succeeds.
-            let mut make = || {
+            let mut make = || -> Box<dyn sage_eval::Agent> {
+                if let (AgentChoice::Learned, Some(l)) = (agent, &learned) {
+                    return Box::new(l.clone());
+                }
                 agent
                     .build_online(model.as_ref(), &a.vlm)
                     .unwrap_or_else(|_| ReferenceAgent::NoPrior.build(&[]))

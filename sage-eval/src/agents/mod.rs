@@ -168,16 +168,6 @@ pub fn run_agent(
     Ok(out)
 }
 
-/// The label of the smallest actionable control of `screen` containing the device
-/// point `(x, y)`, as the history describes a tap there.
-pub(crate) fn control_label_at(screen: &Screen, x: i32, y: i32) -> Option<String> {
-    controls(screen)
-        .into_iter()
-        .filter(|c| c.bounds.contains(x, y) && !c.label.is_empty())
-        .min_by_key(|c| c.bounds.area())
-        .map(|c| c.label.replace('"', "'"))
-}
-
 /// A chosen action with its plain-words text and a reason.
 struct Choice {
     tool: ToolAction,
