@@ -102,6 +102,8 @@ pub(crate) struct Batch {
 }
 
 impl Batch {
+    // b, k, l: batch size, candidates, prior steps, as the tensor shapes name them.
+    #[allow(clippy::many_single_char_names)]
     pub(crate) fn new(items: &[&Featurized]) -> Result<(Batch, usize)> {
         let b = items.len();
         let k = items

@@ -240,6 +240,8 @@ pub struct TrainReport {
     pub examples: usize,
 }
 
+// b, k, l, m, n: batch size, candidates, prior steps and the counts of targets.
+#[allow(clippy::many_single_char_names)]
 fn batch_loss(model: &Model, items: &[&TrainExample], rel_weight: f32) -> Result<Tensor> {
     let feats: Vec<&Featurized> = items.iter().map(|e| &e.features).collect();
     let (batch, k) = Batch::new(&feats)?;
