@@ -79,7 +79,14 @@ impl FromStr for Weights {
                 message: format!("w{k} = {p:?} is not a number"),
             })?;
         }
-        Weights::new(w)
+        // Named as given (`1e308`), not as the 309 digits `{}` prints for it.
+        Weights::new(w).map_err(|e| match e {
+            PerturbError::Weights { message, .. } => PerturbError::Weights {
+                given: s.to_string(),
+                message,
+            },
+            other => other,
+        })
     }
 }
 

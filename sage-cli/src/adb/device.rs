@@ -127,12 +127,23 @@ impl AdbDevice {
         }
         // A network serial (`HOST:PORT`) the server does not know yet is connected
         // (`adb connect`); an offline or authorizing device is waited for (about 20 s).
+        // A network device still offline after a few waits (the server kept the
+        // transport of a device that went away and came back, e.g. before a --resume)
+        // is disconnected and connected again, once.
         let network = serial.contains(':');
         let mut tried_connect = false;
+        let mut reconnected = false;
         let mut state = None;
         for attempt in 0..20 {
             state = server.device_state(serial).map_err(map_err)?;
             match state.as_deref() {
+                Some("offline") if network && !reconnected && attempt >= 3 => {
+                    reconnected = true;
+                    let _ = server.disconnect_device(serial);
+                    if let Err(e) = server.connect_device(serial) {
+                        return Err(DeviceError::Fatal(format!("adb connect {serial}: {e}")));
+                    }
+                }
                 None if network && !tried_connect => {
                     tried_connect = true;
                     if let Err(e) = server.connect_device(serial) {

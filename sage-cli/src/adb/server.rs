@@ -85,6 +85,11 @@ pub struct AdbServer {
 /// (`ParseLimits::max_bytes`), a PNG screenshot of a 4K screen far less.
 pub const MAX_ADB_REPLY_BYTES: usize = 64 << 20;
 
+/// Default cap on the time one command's reply takes to end: a slow phone dumps its
+/// screen in a few seconds; a peer that trickles bytes is cut off here (it was 120 s,
+/// which let a trickling server hold `sage explore` for minutes).
+pub const ADB_REPLY_DEADLINE: Duration = Duration::from_secs(30);
+
 impl AdbServer {
     /// The server named by `ADB_SERVER_SOCKET=tcp:HOST:PORT` or
     /// `ANDROID_ADB_SERVER_PORT`, the variables the `adb` executable reads, else
@@ -110,7 +115,7 @@ impl AdbServer {
             addr,
             timeout: Duration::from_secs(30),
             max_reply: MAX_ADB_REPLY_BYTES,
-            reply_deadline: Duration::from_secs(120),
+            reply_deadline: ADB_REPLY_DEADLINE,
         }
     }
 
@@ -197,6 +202,12 @@ impl AdbServer {
             });
         }
         Ok(msg)
+    }
+
+    /// `adb disconnect ADDR`: drops the server's transport to a network device (one
+    /// left offline when the device went away), so that a later connect starts afresh.
+    pub fn disconnect_device(&self, addr: &str) -> Result<String, AdbError> {
+        self.host_query(&format!("host:disconnect:{addr}"))
     }
 
     /// The state of `serial` (`device`, `offline`, `unauthorized`, ...), `None` when
@@ -366,6 +377,43 @@ mod tests {
             "{msg}"
         );
         assert!(!e.is_transient());
+    }
+
+    /// A server that answers one `shell:` request with a byte every 20 ms, forever.
+    fn trickle() -> SocketAddr {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = l.local_addr().unwrap();
+        std::thread::spawn(move || {
+            let Ok((mut s, _)) = l.accept() else { return };
+            let mut buf = [0u8; 512];
+            for _ in 0..2 {
+                let mut len = [0u8; 4];
+                if s.read_exact(&mut len).is_err() {
+                    return;
+                }
+                let n = usize::from_str_radix(std::str::from_utf8(&len).unwrap(), 16).unwrap();
+                if s.read_exact(&mut buf[..n]).is_err() || s.write_all(b"OKAY").is_err() {
+                    return;
+                }
+            }
+            while s.write_all(b"<").is_ok() {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        });
+        addr
+    }
+
+    // Held out from issue 20: a peer that trickles bytes (never idle long enough for the
+    // socket timeout) is stopped at the reply deadline, which is short by default.
+    #[test]
+    fn a_trickling_reply_is_stopped_at_its_deadline_and_the_default_is_short() {
+        let srv = AdbServer::new(trickle()).with_reply_caps(usize::MAX, Duration::from_millis(300));
+        let t = std::time::Instant::now();
+        let e = srv.shell("emu", "uiautomator dump").unwrap_err();
+        assert!(e.to_string().contains("not ended after 0.3 s"), "{e}");
+        assert!(t.elapsed() < Duration::from_secs(5));
+        let default = AdbServer::new(SocketAddr::from(([127, 0, 0, 1], 9)));
+        assert!(default.reply_deadline <= Duration::from_secs(30));
     }
 
     #[test]
