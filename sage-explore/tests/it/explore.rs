@@ -648,16 +648,16 @@ fn a_simulated_run_stopped_by_a_fatal_error_saves_a_checkpoint_to_resume_from() 
     let mut broken = sage_explore::recorded_settings(&good).unwrap();
     broken.steps = 3000;
     broken.faults = FaultConfig::parse("dump-fail=1").unwrap();
-    let err = explore_sim(
+    let Err(err) = explore_sim(
         Arc::clone(&a),
         &broken,
         Some(d.path()),
         Some(&good),
         &json!({}),
         &mut |_| {},
-    )
-    .err()
-    .expect("a device that never dumps ends the run with an error");
+    ) else {
+        panic!("a device that never dumps ends the run with an error");
+    };
     assert!(
         matches!(&err, sage_explore::ExploreError::Stopped { dir, .. } if dir == d.path()),
         "{err}"
