@@ -449,7 +449,7 @@ fn resume_adb(
     a: &RunArgs,
     dir: &Path,
     cp: &sage_explore::Checkpoint,
-    adb: crate::adb::AdbExtra,
+    adb: &crate::adb::AdbExtra,
     mut settings: SimRunSettings,
 ) -> anyhow::Result<Outcome> {
     let shown = dir.display();
@@ -517,7 +517,7 @@ fn explore(a: &RunArgs) -> anyhow::Result<Outcome> {
         let adb =
             crate::adb::recorded_adb(&cp).with_context(|| format!("--resume {}", dir.display()))?;
         if let Some((adb, s)) = adb {
-            return resume_adb(a, dir, &cp, adb, s);
+            return resume_adb(a, dir, &cp, &adb, s);
         }
         let mut s =
             recorded_settings(&cp).with_context(|| format!("--resume {}", dir.display()))?;

@@ -178,9 +178,9 @@ pub fn run(args: LearnArgs) -> anyhow::Result<Outcome> {
         LearnCommand::Compare(a) => (&a.out, "learn compare"),
     };
     let owned = crate::owned::OwnedDir::open(out, owner, "--out")?;
-    let outcome = match &args.command {
-        LearnCommand::Train(a) => run_train(a),
-        LearnCommand::Compare(a) => run_compare(a),
+    let outcome = match args.command {
+        LearnCommand::Train(a) => run_train(&a),
+        LearnCommand::Compare(a) => run_compare(&a),
     }?;
     owned.finish()?;
     Ok(outcome)

@@ -341,7 +341,7 @@ fn a_run_whose_device_is_killed_stops_with_a_checkpoint_and_is_resumed() {
             .unwrap();
     let steps = cp["session"]["stats"]["steps"].as_u64().unwrap();
     let screens = cp["graph"]["screens"].as_array().unwrap().len();
-    assert!(steps >= 20 && steps < 100_000, "{steps} steps");
+    assert!((20..100_000).contains(&steps), "{steps} steps");
     assert_eq!(cp["extra"]["adb"]["serial"], serial.as_str());
 
     // The device comes back on the same port; the run goes on from its checkpoint.
