@@ -984,7 +984,8 @@ fn simulated_app_dataset_is_correct_sample_by_sample() {
         if s.step < source.steps.len() {
             let step = &source.steps[s.step];
             let (from, to, t) = edges[step.edge as usize];
-            assert_eq!((from, to), (step.from, step.to), "{}", s.id);
+            // A step through an overlay's edge lands on the overlay, its `to` behind it.
+            assert_eq!((from, to), (step.from, step.edge_target()), "{}", s.id);
             let target = t.action.target().unwrap();
             assert_eq!(s.truth.bounds, Some(target.bounds), "{}", s.id);
             if let ToolAction::Click { coordinate } = &s.truth.tool {
