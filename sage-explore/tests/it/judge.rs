@@ -8,8 +8,8 @@ use sage_explore::{
     SimDevice, SimTruth, generate,
 };
 use sage_graph::{
-    Action, AlwaysSame, ControlPathSet, DedupConfig, LayoutJudge, PerceptualHashJudge, Screen,
-    ScreenDeduper, Screenshot, VisualJudge,
+    Action, AlwaysSame, ControlPathSet, DedupConfig, LayoutJudge, PerceptualHashJudge, Point,
+    Screen, ScreenDeduper, Screenshot, VisualJudge,
 };
 
 /// One in-app observation with a screenshot.
@@ -99,6 +99,44 @@ fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
     dev.seen
 }
 
+/// [`recorded`], then a cold start and `pulls` pull-to-refresh swipes (downward, at the
+/// top of the screen it lands on, a feed), observing after each: every pull prepends new
+/// items, so the rows under the first ones shift.
+fn recorded_with_refreshes(seed: u64, steps: u64, pulls: usize) -> Vec<Seen> {
+    let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS).unwrap());
+    let package = app.package.clone();
+    let mut dev = Recorder {
+        inner: SimDevice::shared(app, seed).with_screenshots(true),
+        seen: Vec::new(),
+    };
+    let (w, h) = dev.screen_size();
+    let mut explorer = Explorer::new(
+        Policy::Sage,
+        seed,
+        &package,
+        RunConfig::with_budget(steps),
+        Budgets::default(),
+        Box::new(HeuristicAnnotator),
+        ScreenDeduper::new(DedupConfig::default(), Box::new(AlwaysSame)),
+        (w, h),
+    )
+    .unwrap();
+    while explorer.step(&mut dev).unwrap() {}
+    dev.restart_app().unwrap();
+    let (x, h) = ((w / 2) as i32, h as i32);
+    for _ in 0..pulls {
+        dev.observe().unwrap();
+        dev.perform(&Action::Swipe {
+            from: Point { x, y: h / 4 },
+            to: Point { x, y: h * 3 / 4 },
+            target: None,
+        })
+        .unwrap();
+    }
+    dev.observe().unwrap();
+    dev.seen
+}
+
 /// The layout judge keeps every recapture of one truth screen together (feeds whose
 /// items changed, detail pages of different items) and tells apart structurally alike
 /// screens of another layout that the perceptual hash merges.
@@ -171,16 +209,17 @@ fn dialog_text_keeps_recaptures_together_and_splits_what_layout_merges() {
     );
 }
 
-/// On `sim:gen:13` the home feed reorders on every visit and one of its rows is an ad
-/// card of another shape: when the card moves, the layout grid changes beyond the
-/// threshold, and only the band comparison (`LayoutBands::reordered`) keeps the
-/// recaptures together. Every recapture must still be judged one screen, and no pair of
-/// two truth screens may be merged by a reordering.
+/// On `sim:gen:13`, after a SAGE run, a cold start and six pull-to-refreshes of the home
+/// feed: each refresh prepends new items and shifts the rows below, and every recapture
+/// of one truth screen (the refreshed feed among them) must still be judged one screen,
+/// while no pair of two truth screens may be merged by the band comparison (a moved
+/// card). The simulator's feeds no longer reorder on a visit, so the band comparison
+/// itself is covered by sage-graph's unit tests on moved cards.
 #[test]
-fn layout_judge_keeps_a_feed_whose_ad_card_moved() {
-    let seen = recorded(13, 300);
+fn layout_judge_keeps_a_refreshed_feed_together() {
+    let seen = recorded_with_refreshes(13, 300, 6);
     let layout = LayoutJudge::default();
-    let mut by_reordering = 0;
+    let mut refreshed = 0;
     for (a, b) in structural_pairs(&seen) {
         let grid_far = layout.distance(&b.shot, &a.shot).unwrap() > layout.max_distance();
         let reordered = layout.reordered(&b.shot, &a.shot).unwrap();
@@ -190,7 +229,7 @@ fn layout_judge_keeps_a_feed_whose_ad_card_moved() {
                 "{} recaptured: judged different",
                 a.truth
             );
-            by_reordering += usize::from(grid_far && reordered);
+            refreshed += usize::from(a.shot != b.shot);
         } else {
             assert!(
                 !(grid_far && reordered && layout.same(Some(&b.shot), Some(&a.shot)).unwrap()),
@@ -200,5 +239,8 @@ fn layout_judge_keeps_a_feed_whose_ad_card_moved() {
             );
         }
     }
-    assert!(by_reordering > 0, "no recapture needed the band comparison");
+    assert!(
+        refreshed > 0,
+        "no recapture of one screen differed: the refreshes changed nothing"
+    );
 }
