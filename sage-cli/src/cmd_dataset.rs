@@ -346,28 +346,6 @@ fn build(a: &BuildArgs) -> anyhow::Result<Outcome> {
     finish(builder, &a.output, model.as_ref(), start, owned)
 }
 
-fn aitz_files(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
-    if p.is_file() {
-        out.push(p.to_path_buf());
-        return Ok(());
-    }
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
-        .with_context(|| format!("reading {}", p.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .collect();
-    entries.sort();
-    for e in entries {
-        let meta =
-            std::fs::symlink_metadata(&e).with_context(|| format!("reading {}", e.display()))?;
-        if meta.is_dir() {
-            aitz_files(&e, out)?;
-        } else if meta.is_file() && e.extension().is_some_and(|x| x == "json") {
-            out.push(e);
-        }
-    }
-    Ok(())
-}
-
 fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     let cfg = config(&a.output, [1.0; 6]);
     let owned = crate::owned::OwnedDir::open(&a.output.out, OWNER, "--out")?;
@@ -375,7 +353,7 @@ fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     let start = Instant::now();
     let mut files = Vec::new();
     for p in &a.input {
-        aitz_files(p, &mut files)?;
+        episode_files(p, &["json"], &mut files)?;
     }
     anyhow::ensure!(
         !files.is_empty(),

@@ -1256,38 +1256,7 @@ fn tabs_app(
             ],
         );
     }
-    // About.
-    let licenses = g.leaf(
-        "about",
-        "Open source licenses",
-        &settings_act,
-        "web_container",
-    );
-    let rate = g.leaf("about", "Rate this app", &main, "");
-    g.add(
-        "about".into(),
-        &settings_act,
-        "About",
-        ScreenKind::Full,
-        "about_container",
-        vec![
-            Section::Toolbar {
-                nav: Some(up()),
-                actions: vec![],
-            },
-            Section::Text {
-                id: "version".into(),
-                text: format!("Version {}.{}", seed % 9 + 1, seed % 17),
-                content: TextContent::Static,
-            },
-            Section::Rows {
-                controls: vec![
-                    row("Open source licenses", open(&licenses)),
-                    row("Rate this app", open(&rate)),
-                ],
-            },
-        ],
-    );
+    add_about(g, &settings_act, &main, seed);
     // Profile tab: sign-in, settings, about and some areas.
     let mut profile_rows = vec![
         row("Sign in", open("login")),
@@ -1544,6 +1513,41 @@ fn intro_flow(
     }
 }
 
+/// The About screen of the settings tree: the version, open source licenses and a rating.
+fn add_about(g: &mut Gen, settings_act: &str, main: &str, seed: u64) {
+    let licenses = g.leaf(
+        "about",
+        "Open source licenses",
+        settings_act,
+        "web_container",
+    );
+    let rate = g.leaf("about", "Rate this app", main, "");
+    g.add(
+        "about".into(),
+        settings_act,
+        "About",
+        ScreenKind::Full,
+        "about_container",
+        vec![
+            Section::Toolbar {
+                nav: Some(up()),
+                actions: vec![],
+            },
+            Section::Text {
+                id: "version".into(),
+                text: format!("Version {}.{}", seed % 9 + 1, seed % 17),
+                content: TextContent::Static,
+            },
+            Section::Rows {
+                controls: vec![
+                    row("Open source licenses", open(&licenses)),
+                    row("Rate this app", open(&rate)),
+                ],
+            },
+        ],
+    );
+}
+
 /// The screens of a `utility` app: a home screen of tools (each a subtree of settings
 /// pages and forms), a history list, a large settings tree with a sign-in for sync,
 /// about and share. Returns the main activity.
@@ -1706,38 +1710,7 @@ fn utility_app(g: &mut Gen, seed: u64, screens: usize, label: &str) -> String {
         );
         tool_rows.push(row(name, open(&id)));
     }
-    // About.
-    let licenses = g.leaf(
-        "about",
-        "Open source licenses",
-        &settings_act,
-        "web_container",
-    );
-    let rate = g.leaf("about", "Rate this app", &main, "");
-    g.add(
-        "about".into(),
-        &settings_act,
-        "About",
-        ScreenKind::Full,
-        "about_container",
-        vec![
-            Section::Toolbar {
-                nav: Some(up()),
-                actions: vec![],
-            },
-            Section::Text {
-                id: "version".into(),
-                text: format!("Version {}.{}", seed % 9 + 1, seed % 17),
-                content: TextContent::Static,
-            },
-            Section::Rows {
-                controls: vec![
-                    row("Open source licenses", open(&licenses)),
-                    row("Rate this app", open(&rate)),
-                ],
-            },
-        ],
-    );
+    add_about(g, &settings_act, &main, seed);
     tool_rows.push(row("History", open("history")));
     g.add(
         "home".into(),

@@ -74,9 +74,8 @@ fn structural_pairs(seen: &[Seen]) -> impl Iterator<Item = (&Seen, &Seen)> {
     })
 }
 
-/// Every in-app observation (with its truth) of a SAGE run of `steps` steps on the
-/// generated app `seed`.
-fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
+/// The recording simulator after a SAGE run of `steps` steps on the generated app `seed`.
+fn explored(seed: u64, steps: u64) -> Recorder {
     let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS).unwrap());
     let package = app.package.clone();
     let mut dev = Recorder {
@@ -96,32 +95,21 @@ fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
     )
     .unwrap();
     while explorer.step(&mut dev).unwrap() {}
-    dev.seen
+    dev
+}
+
+/// Every in-app observation (with its truth) of a SAGE run of `steps` steps on the
+/// generated app `seed`.
+fn recorded(seed: u64, steps: u64) -> Vec<Seen> {
+    explored(seed, steps).seen
 }
 
 /// [`recorded`], then a cold start and `pulls` pull-to-refresh swipes (downward, at the
 /// top of the screen it lands on, a feed), observing after each: every pull prepends new
 /// items, so the rows under the first ones shift.
 fn recorded_with_refreshes(seed: u64, steps: u64, pulls: usize) -> Vec<Seen> {
-    let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS).unwrap());
-    let package = app.package.clone();
-    let mut dev = Recorder {
-        inner: SimDevice::shared(app, seed).with_screenshots(true),
-        seen: Vec::new(),
-    };
+    let mut dev = explored(seed, steps);
     let (w, h) = dev.screen_size();
-    let mut explorer = Explorer::new(
-        Policy::Sage,
-        seed,
-        &package,
-        RunConfig::with_budget(steps),
-        Budgets::default(),
-        Box::new(HeuristicAnnotator),
-        ScreenDeduper::new(DedupConfig::default(), Box::new(AlwaysSame)),
-        (w, h),
-    )
-    .unwrap();
-    while explorer.step(&mut dev).unwrap() {}
     dev.restart_app().unwrap();
     let (x, h) = ((w / 2) as i32, h as i32);
     for _ in 0..pulls {
