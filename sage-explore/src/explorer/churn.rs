@@ -397,13 +397,7 @@ impl<D: crate::sim::OracleDevice + ?Sized> crate::sim::OracleDevice for ChurnTap
     fn oracle_view(&mut self) -> crate::sim::OracleView {
         self.inner.oracle_view()
     }
-    fn oracle_graph(
-        &self,
-    ) -> (
-        std::collections::HashMap<String, Vec<String>>,
-        BTreeSet<String>,
-        String,
-    ) {
+    fn oracle_graph(&self) -> crate::sim::OracleGraph {
         self.inner.oracle_graph()
     }
 }

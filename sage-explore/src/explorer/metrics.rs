@@ -79,13 +79,7 @@ impl<D: crate::sim::OracleDevice + SimTruth> crate::sim::OracleDevice for TruthT
     fn oracle_view(&mut self) -> crate::sim::OracleView {
         self.inner.oracle_view()
     }
-    fn oracle_graph(
-        &self,
-    ) -> (
-        std::collections::HashMap<String, Vec<String>>,
-        std::collections::BTreeSet<String>,
-        String,
-    ) {
+    fn oracle_graph(&self) -> crate::sim::OracleGraph {
         self.inner.oracle_graph()
     }
 }

@@ -1259,6 +1259,10 @@ pub struct OracleView {
     pub start: String,
 }
 
+/// The app's screen graph as the `oracle` policy reads it: for each screen, the screens
+/// one tap away; the screens reachable without credentials; the launch screen.
+pub type OracleGraph = (HashMap<String, Vec<String>>, BTreeSet<String>, String);
+
 /// A device whose model the `oracle` policy may read (the simulator, and the wrappers
 /// that measure it).
 pub trait OracleDevice: Device {
@@ -1269,7 +1273,7 @@ pub trait OracleDevice: Device {
     /// The app's screen graph: for each screen, the screens one tap away (with login
     /// walls as the realism says), the screens reachable without credentials and the
     /// launch screen.
-    fn oracle_graph(&self) -> (HashMap<String, Vec<String>>, BTreeSet<String>, String);
+    fn oracle_graph(&self) -> OracleGraph;
 }
 
 impl OracleDevice for SimDevice {
@@ -1347,7 +1351,7 @@ impl OracleDevice for SimDevice {
         }
     }
 
-    fn oracle_graph(&self) -> (HashMap<String, Vec<String>>, BTreeSet<String>, String) {
+    fn oracle_graph(&self) -> OracleGraph {
         (
             self.app.successors(&self.realism),
             self.app.reachable(&self.realism),

@@ -11,8 +11,8 @@ mod model;
 mod render;
 
 pub use device::{
-    KEYCODE_BACK, KEYCODE_DEL, KEYCODE_ENTER, KEYCODE_HOME, OracleDevice, OracleTarget, OracleView,
-    SimDevice, SimTruth, TruthScreen,
+    KEYCODE_BACK, KEYCODE_DEL, KEYCODE_ENTER, KEYCODE_HOME, OracleDevice, OracleGraph,
+    OracleTarget, OracleView, SimDevice, SimTruth, TruthScreen,
 };
 pub use drift::{DRIFT_LOG_FORMAT_VERSION, DriftChange, DriftLog, DriftSettings, drift};
 pub use faults::{FaultConfig, FaultCounters, FaultKind};
