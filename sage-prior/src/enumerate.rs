@@ -473,22 +473,10 @@ pub fn describe_step<D: Describer + ?Sized>(
     describer: &D,
     edge: u32,
 ) -> Option<PriorStep> {
-    let g = graph.petgraph();
-    let idx = EdgeIndex::new(edge as usize);
-    let (a, b) = g.edge_endpoints(idx)?;
-    let t = g.edge_weight(idx)?;
-    let (from, to) = (ScreenId(a.index() as u32), ScreenId(b.index() as u32));
-    let StepText { pre, act, post } = describer.describe_edge(graph, from, to, t);
-    Some(PriorStep {
-        edge,
-        from,
-        to,
-        action: t.action.clone(),
-        pre,
-        act,
-        post,
-        overlays: Vec::new(),
-    })
+    let (_, b) = graph
+        .petgraph()
+        .edge_endpoints(EdgeIndex::new(edge as usize))?;
+    describe_step_through(graph, describer, edge, ScreenId(b.index() as u32), &[])
 }
 
 /// The [`PriorStep`] of transition `edge` passing through `overlays` to `to` (the
