@@ -351,14 +351,7 @@ fn import(a: &ImportArgs) -> anyhow::Result<Outcome> {
     let owned = crate::owned::OwnedDir::open(&a.output.out, OWNER, "--out")?;
     let model = teacher_model(&a.output)?;
     let start = Instant::now();
-    let mut files = Vec::new();
-    for p in &a.input {
-        episode_files(p, &["json"], &mut files)?;
-    }
-    anyhow::ensure!(
-        !files.is_empty(),
-        "no AitZ episode files (*.json) under the given --input paths"
-    );
+    let files = input_files(&a.input, &["json"], "AitZ")?;
     let mut builder = DatasetBuilder::new(cfg);
     for f in &files {
         builder.add_episode(import_aitz(f)?);
@@ -381,14 +374,7 @@ fn import_androidcontrol(a: &ImportAndroidControlArgs) -> anyhow::Result<Outcome
     let owned = crate::owned::OwnedDir::open(&a.output.out, OWNER, "--out")?;
     let model = teacher_model(&a.output)?;
     let start = Instant::now();
-    let mut files = Vec::new();
-    for p in &a.input {
-        episode_files(p, &["json", "jsonl"], &mut files)?;
-    }
-    anyhow::ensure!(
-        !files.is_empty(),
-        "no AndroidControl episode files (*.json, *.jsonl) under the given --input paths"
-    );
+    let files = input_files(&a.input, &["json", "jsonl"], "AndroidControl")?;
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos());
@@ -405,6 +391,22 @@ fn import_androidcontrol(a: &ImportAndroidControlArgs) -> anyhow::Result<Outcome
     let out = finish(builder, &a.output, model.as_ref(), start, owned);
     drop(staging);
     out
+}
+
+/// The episode files of `inputs` (files, or folders walked by [`episode_files`]); an
+/// error naming the `format` and the extensions when there are none.
+fn input_files(inputs: &[PathBuf], exts: &[&str], format: &str) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for p in inputs {
+        episode_files(p, exts, &mut files)?;
+    }
+    let pattern: Vec<String> = exts.iter().map(|e| format!("*.{e}")).collect();
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no {format} episode files ({}) under the given --input paths",
+        pattern.join(", ")
+    );
+    Ok(files)
 }
 
 /// Files under `p` (itself when a file) whose extension is one of `exts`, sorted.
