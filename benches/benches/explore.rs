@@ -13,7 +13,7 @@ use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use sage_explore::{Policy, SimRunSettings, explore_sim, generate};
+use sage_explore::{Policy, SimRunSettings, explore_sim_in_memory, generate};
 
 const STEPS: u64 = 600;
 const TABLE_APPS: u64 = 3;
@@ -30,14 +30,7 @@ fn table() {
         let app = Arc::new(app);
         for p in Policy::ALL {
             let s = SimRunSettings::new(p, 1, STEPS);
-            let Ok((_, r)) = explore_sim(
-                Arc::clone(&app),
-                &s,
-                None,
-                None,
-                &serde_json::Value::Null,
-                &mut |_| {},
-            ) else {
+            let Ok((_, r)) = explore_sim_in_memory(Arc::clone(&app), &s) else {
                 continue;
             };
             let t: Vec<String> = r
@@ -70,14 +63,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(p.name(), |b| {
             b.iter(|| {
                 let s = SimRunSettings::new(p, 1, STEPS);
-                let r = explore_sim(
-                    Arc::clone(&app),
-                    &s,
-                    None,
-                    None,
-                    &serde_json::Value::Null,
-                    &mut |_| {},
-                );
+                let r = explore_sim_in_memory(Arc::clone(&app), &s);
                 black_box(r.map_or(0, |(_, r)| r.steps))
             });
         });

@@ -10,21 +10,14 @@
 
 use std::sync::Arc;
 
-use sage_explore::{Policy, SimRunSettings, explore_sim, generate};
+use sage_explore::{Policy, SimRunSettings, explore_sim_in_memory, generate};
 use sage_perturb::{PerturbConfig, Perturber};
 use sage_prior::{BuildConfig, Retriever, XmlDescriber, build_priors};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let app = Arc::new(generate(7, 120)?);
     let settings = SimRunSettings::new(Policy::Sage, 1, 600);
-    let (explorer, _) = explore_sim(
-        app,
-        &settings,
-        None,
-        None,
-        &serde_json::Value::Null,
-        &mut |_| {},
-    )?;
+    let (explorer, _) = explore_sim_in_memory(app, &settings)?;
     let graph = &explorer.session().graph;
 
     // Paths from the entry screen to functional endpoints, described from the XML.

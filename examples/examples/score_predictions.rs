@@ -16,7 +16,7 @@ use sage_eval::{
     BootstrapConfig, DatasetBuilder, DatasetConfig, MatcherPreset, OfflineReport, ReferenceAgent,
     TemplateTeacher, read_test_samples, run_agent, score, write_dataset,
 };
-use sage_explore::{Policy, SimRunSettings, explore_sim, generate};
+use sage_explore::{Policy, SimRunSettings, explore_sim_in_memory, generate};
 use sage_perturb::{PerturbConfig, Perturber};
 use sage_prior::{BuildConfig, XmlDescriber, build_priors};
 
@@ -24,14 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::temp_dir().join("sage-example-score");
     let app = Arc::new(generate(11, 120)?);
     let settings = SimRunSettings::new(Policy::Sage, 1, 600);
-    let (explorer, _) = explore_sim(
-        app,
-        &settings,
-        None,
-        None,
-        &serde_json::Value::Null,
-        &mut |_| {},
-    )?;
+    let (explorer, _) = explore_sim_in_memory(app, &settings)?;
     let graph = &explorer.session().graph;
     let priors = build_priors(graph, &XmlDescriber, &BuildConfig::default())?;
     let perturber = Perturber::new(graph, &priors, PerturbConfig::default())?;

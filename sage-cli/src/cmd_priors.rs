@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
-use sage_explore::{Policy, SimRunSettings, explore_sim};
+use sage_explore::{Policy, SimRunSettings, explore_sim_in_memory};
 use sage_graph::UiGraph;
 use sage_perturb::{RetrievalReport, RuleRephraser, measure_retrieval};
 use sage_prior::synth::{SynthConfig, synthetic_app};
@@ -349,15 +349,8 @@ impl Source<'_> {
                 let app = sage_explore::generate(*seed, sage_explore::DEFAULT_SCREENS)
                     .with_context(|| format!("cannot generate sim:gen:{seed}"))?;
                 let settings = SimRunSettings::new(Policy::Sage, 1, 600);
-                let (explorer, _) = explore_sim(
-                    Arc::new(app),
-                    &settings,
-                    None,
-                    None,
-                    &serde_json::Value::Null,
-                    &mut |_| {},
-                )
-                .with_context(|| format!("cannot explore sim:gen:{seed}"))?;
+                let (explorer, _) = explore_sim_in_memory(Arc::new(app), &settings)
+                    .with_context(|| format!("cannot explore sim:gen:{seed}"))?;
                 Ok(explorer.session().graph.clone())
             }
             Source::File(path) => load_graph(path, GraphFormat::Graph),

@@ -37,7 +37,7 @@ pub use explorer::{
     RunConfig, RunParts, RunStats, SageExplorer, SageState, SearchOrder, Session, SessionState,
     SimRunReport, SimRunSettings, StepPurpose, StepsByPurpose, TraceFlag, TruthLog, TruthTap,
     control_key, curve_csv, dedup_quality, droidbot_events, droidbot_inputs, droidbot_run_churn,
-    droidbot_state_key, droidbot_view_str, events_jsonl, explore_sim, explore_sim_with,
-    false_merges, files, load_run, normalised_bounds, recorded_settings, sage_candidates, save_run,
-    semantic_signature, stopped, write_atomic,
+    droidbot_state_key, droidbot_view_str, events_jsonl, explore_sim, explore_sim_in_memory,
+    explore_sim_with, false_merges, files, load_run, normalised_bounds, recorded_settings,
+    sage_candidates, save_run, semantic_signature, stopped, write_atomic,
 };

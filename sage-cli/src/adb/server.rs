@@ -341,15 +341,14 @@ mod tests {
         }
     }
 
-    /// A server that answers one `shell:` request with endless bytes.
-    fn endless() -> SocketAddr {
+    /// A server that answers `host:transport:X` and `shell:CMD` with OKAY, then sends
+    /// `chunk` after every `pause` until the client hangs up.
+    fn streaming(chunk: Vec<u8>, pause: Duration) -> SocketAddr {
         let l = TcpListener::bind("127.0.0.1:0").unwrap();
         let addr = l.local_addr().unwrap();
         std::thread::spawn(move || {
             let Ok((mut s, _)) = l.accept() else { return };
             let mut buf = [0u8; 512];
-            // host:transport:X and shell:CMD, each answered OKAY, then bytes forever
-            // (until the client hangs up).
             for _ in 0..2 {
                 let mut len = [0u8; 4];
                 if s.read_exact(&mut len).is_err() {
@@ -360,10 +359,16 @@ mod tests {
                     return;
                 }
             }
-            let chunk = vec![b'x'; 1 << 16];
-            while s.write_all(&chunk).is_ok() {}
+            while s.write_all(&chunk).is_ok() {
+                std::thread::sleep(pause);
+            }
         });
         addr
+    }
+
+    /// A server that answers one `shell:` request with endless bytes.
+    fn endless() -> SocketAddr {
+        streaming(vec![b'x'; 1 << 16], Duration::ZERO)
     }
 
     #[test]
@@ -381,26 +386,7 @@ mod tests {
 
     /// A server that answers one `shell:` request with a byte every 20 ms, forever.
     fn trickle() -> SocketAddr {
-        let l = TcpListener::bind("127.0.0.1:0").unwrap();
-        let addr = l.local_addr().unwrap();
-        std::thread::spawn(move || {
-            let Ok((mut s, _)) = l.accept() else { return };
-            let mut buf = [0u8; 512];
-            for _ in 0..2 {
-                let mut len = [0u8; 4];
-                if s.read_exact(&mut len).is_err() {
-                    return;
-                }
-                let n = usize::from_str_radix(std::str::from_utf8(&len).unwrap(), 16).unwrap();
-                if s.read_exact(&mut buf[..n]).is_err() || s.write_all(b"OKAY").is_err() {
-                    return;
-                }
-            }
-            while s.write_all(b"<").is_ok() {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        });
-        addr
+        streaming(b"<".to_vec(), Duration::from_millis(20))
     }
 
     // Held out from issue 20: a peer that trickles bytes (never idle long enough for the

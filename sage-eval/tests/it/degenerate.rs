@@ -197,7 +197,9 @@ fn an_app_with_no_drift_changes_is_evaluated_online_as_it_is() {
     use std::sync::Arc;
 
     use sage_eval::{OnlineConfig, evaluate_online};
-    use sage_explore::{DriftSettings, Policy, SimRunSettings, drift, explore_sim, generate};
+    use sage_explore::{
+        DriftSettings, Policy, SimRunSettings, drift, explore_sim_in_memory, generate,
+    };
 
     let v1 = Arc::new(generate(3, 40).unwrap());
     let none = DriftSettings {
@@ -212,15 +214,7 @@ fn an_app_with_no_drift_changes_is_evaluated_online_as_it_is() {
     assert!(log.changes.is_empty(), "{:?}", log.changes);
     let v2 = Arc::new(v2);
     let settings = SimRunSettings::new(Policy::Sage, 1, 200);
-    let (ex, _) = explore_sim(
-        Arc::clone(&v1),
-        &settings,
-        None,
-        None,
-        &serde_json::Value::Null,
-        &mut |_| {},
-    )
-    .unwrap();
+    let (ex, _) = explore_sim_in_memory(Arc::clone(&v1), &settings).unwrap();
     let graph = ex.session().graph.clone();
     let priors = build_priors(&graph, &XmlDescriber, &BuildConfig::default()).unwrap();
     assert!(!priors.is_empty(), "{}", why_no_priors(&graph));

@@ -729,21 +729,15 @@ fn online_evaluation_on_a_drifted_generated_app() {
     use std::sync::Arc;
 
     use sage_eval::{NoPriorAgent, OnlineConfig, evaluate_online};
-    use sage_explore::{DriftSettings, Policy, SimRunSettings, drift, explore_sim, generate};
+    use sage_explore::{
+        DriftSettings, Policy, SimRunSettings, drift, explore_sim_in_memory, generate,
+    };
 
     let v1 = Arc::new(generate(7, sage_explore::DEFAULT_SCREENS).unwrap());
     let (v2, _log) = drift(&v1, 1, &DriftSettings::default()).unwrap();
     let v2 = Arc::new(v2);
     let settings = SimRunSettings::new(Policy::Sage, 1, 400);
-    let (ex, _) = explore_sim(
-        Arc::clone(&v1),
-        &settings,
-        None,
-        None,
-        &serde_json::Value::Null,
-        &mut |_| {},
-    )
-    .unwrap();
+    let (ex, _) = explore_sim_in_memory(Arc::clone(&v1), &settings).unwrap();
     let graph = ex.session().graph.clone();
     let priors = sage_prior::build_priors(
         &graph,

@@ -43,8 +43,8 @@ pub use session::{
     StepsByPurpose,
 };
 pub use simrun::{
-    FALSE_MERGES_KEPT, Mark, RunParts, SimRunReport, SimRunSettings, explore_sim, explore_sim_with,
-    recorded_settings, stopped,
+    FALSE_MERGES_KEPT, Mark, RunParts, SimRunReport, SimRunSettings, explore_sim,
+    explore_sim_in_memory, explore_sim_with, recorded_settings, stopped,
 };
 
 use sage_graph::ScreenDeduper;

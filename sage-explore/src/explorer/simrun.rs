@@ -273,6 +273,36 @@ pub fn recorded_settings(cp: &Checkpoint) -> ExploreResult<SimRunSettings> {
         .ok_or_else(|| ExploreError::Setting("checkpoint extra.sim.settings: missing".into()))
 }
 
+/// [`explore_sim`] in memory: no run folder, no resume, nothing recorded for a caller and
+/// no progress callback. The explorer (its session holds the graph) and the report.
+///
+/// ```
+/// use std::sync::Arc;
+/// use sage_explore::{Policy, SimRunSettings, explore_sim_in_memory, generate};
+///
+/// let app = Arc::new(generate(1, 40).unwrap());
+/// let (explorer, report) =
+///     explore_sim_in_memory(app, &SimRunSettings::new(Policy::Sage, 1, 50)).unwrap();
+/// assert!(explorer.session().graph.screen_count() > 1);
+/// assert_eq!(report.steps, 50);
+/// ```
+///
+/// # Errors
+/// As [`explore_sim`].
+pub fn explore_sim_in_memory(
+    app: Arc<SimApp>,
+    settings: &SimRunSettings,
+) -> ExploreResult<(Explorer, SimRunReport)> {
+    explore_sim(
+        app,
+        settings,
+        None,
+        None,
+        &serde_json::Value::Null,
+        &mut |_| {},
+    )
+}
+
 /// Runs `settings.policy` on a simulated `app` until the budget is spent or nothing is
 /// left, calling `progress` after every move.
 ///

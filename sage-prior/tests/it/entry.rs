@@ -5,22 +5,16 @@
 use std::fmt::Write as _;
 use std::sync::Arc;
 
-use sage_explore::{Policy, SimRunSettings, explore_sim, find_entry, generate, mark_entry};
+use sage_explore::{
+    Policy, SimRunSettings, explore_sim_in_memory, find_entry, generate, mark_entry,
+};
 use sage_graph::{Action, OverlayKind, Screen, ScreenNode, Target, Transition, UiGraph};
 use sage_prior::{BuildConfig, XmlDescriber, build_priors, entry_screen, why_no_priors};
 
 fn explored(seed: u64, screens: usize, steps: u64) -> UiGraph {
     let app = Arc::new(generate(seed, screens).expect("generate"));
     let settings = SimRunSettings::new(Policy::Sage, 1, steps);
-    let (ex, _) = explore_sim(
-        app,
-        &settings,
-        None,
-        None,
-        &serde_json::Value::Null,
-        &mut |_| {},
-    )
-    .expect("explore");
+    let (ex, _) = explore_sim_in_memory(app, &settings).expect("explore");
     ex.session().graph.clone()
 }
 

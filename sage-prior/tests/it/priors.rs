@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use proptest::prelude::*;
 use sage_explore::{
-    DEFAULT_SCREENS, Policy, Section, SimApp, SimRunSettings, TextContent, explore_sim, generate,
+    DEFAULT_SCREENS, Policy, Section, SimApp, SimRunSettings, TextContent, explore_sim_in_memory,
+    generate,
 };
 use sage_graph::{Action, Region, ScreenId, UiGraph};
 use sage_prior::synth::{SynthConfig, synthetic_app};
@@ -223,15 +224,7 @@ fn goals_on_explored_simulated_apps_never_name_dynamic_content() {
     for seed in 1..=3 {
         let app = Arc::new(generate(seed, DEFAULT_SCREENS).unwrap());
         let settings = SimRunSettings::new(Policy::Sage, 1, 600);
-        let (explorer, _) = explore_sim(
-            Arc::clone(&app),
-            &settings,
-            None,
-            None,
-            &serde_json::Value::Null,
-            &mut |_| {},
-        )
-        .unwrap();
+        let (explorer, _) = explore_sim_in_memory(Arc::clone(&app), &settings).unwrap();
         let graph = &explorer.session().graph;
         let dynamic = texts_under(graph, &dynamic_ids(&app));
         assert!(
