@@ -410,6 +410,7 @@ fn run_dedup(a: &DedupArgs) -> anyhow::Result<Outcome> {
                                 activity: None,
                                 // Structure only, as the Python baseline.
                                 dialog: None,
+                                title: None,
                             };
                             // The XML-only judge never fails, so neither does observe.
                             let g = deduper.observe(&obs).ok().map(|o| o.id().0);

@@ -1092,6 +1092,15 @@ pub struct DedupConfig {
     /// text, which a structural rule cannot see (every alert dialog has the same
     /// `message`, `button1`, `button2` tree) and a text-blind visual judge cannot either.
     pub dialog_text: bool,
+    /// Whether full screens with different titles are different screens (default true):
+    /// two observations that both have a title ([`Observed::title`]) merge only when the
+    /// keys are equal; an observation without one (no app bar, a collapsing header
+    /// that hides it) is compared by structure and the judge alone. Settings sub-pages, text pages and forms of
+    /// one layout have the same control paths and the same layout in a screenshot; the
+    /// title in their app bar ([`Screen::title`]) is what tells "Notifications" from
+    /// "Storage", while an item's detail page keeps its template's title whatever item
+    /// it shows.
+    pub title_text: bool,
 }
 
 impl Default for DedupConfig {
@@ -1100,6 +1109,7 @@ impl Default for DedupConfig {
             tau_xml: DEFAULT_TAU_XML,
             same_activity: true,
             dialog_text: true,
+            title_text: true,
         }
     }
 }
@@ -1119,6 +1129,9 @@ pub struct Observed<'a> {
     /// The text identity of a dialog ([`Screen::dialog_text_key`]), `None` for a full
     /// screen or when unknown.
     pub dialog: Option<u64>,
+    /// The title of a full screen ([`Screen::title_key`]), `None` for a dialog, a screen
+    /// without a title, or when unknown.
+    pub title: Option<u64>,
 }
 
 /// What [`ScreenDeduper::observe`] decided.
@@ -1149,6 +1162,7 @@ struct Representative {
     activity: Option<String>,
     screenshot: Option<Screenshot>,
     dialog: Option<u64>,
+    title: Option<u64>,
 }
 
 /// The dedup rule of the method, applied one observation at a time: package rule,
@@ -1245,6 +1259,7 @@ impl ScreenDeduper {
                     package: &node.package,
                     activity: node.activity.as_deref(),
                     dialog: node.screen.dialog_text_key(),
+                    title: node.screen.title_key(),
                 };
                 d.add(id, &obs, shot);
             }
@@ -1292,6 +1307,7 @@ impl ScreenDeduper {
             activity: activity.map(str::to_string),
             screenshot,
             dialog: obs.dialog,
+            title: obs.title,
         };
     }
 
@@ -1344,6 +1360,13 @@ impl ScreenDeduper {
         if self.config.dialog_text && rep.dialog != obs.dialog {
             return Ok(false);
         }
+        if self.config.title_text {
+            if let (Some(a), Some(b)) = (rep.title, obs.title) {
+                if a != b {
+                    return Ok(false);
+                }
+            }
+        }
         self.judge_calls += 1;
         self.judge.same(rep.screenshot.as_ref(), obs.screenshot)
     }
@@ -1381,6 +1404,7 @@ impl ScreenDeduper {
             package: &package,
             activity,
             dialog: screen.dialog_text_key(),
+            title: screen.title_key(),
         };
         if let Some(c) = self.find(&obs)? {
             if let Some(n) = graph.screen_mut(c.id) {
@@ -1454,6 +1478,7 @@ pub fn group_xml_only(tau: f64, sets: &[(&str, &ControlPathSet)]) -> Vec<ScreenI
                 package,
                 activity: None,
                 dialog: None,
+                title: None,
             };
             // AlwaysSame never fails, so neither does observe.
             d.observe(&obs).map_or(ScreenId(u32::MAX), DedupOutcome::id)
@@ -1539,6 +1564,7 @@ mod tests {
             package,
             activity,
             dialog: None,
+            title: None,
         };
         assert_eq!(
             d.observe(&o("a", None)).unwrap(),
@@ -1586,6 +1612,7 @@ mod tests {
             package: "p",
             activity: None,
             dialog: None,
+            title: None,
         };
         assert!(d.observe(&o(&a)).unwrap().is_new());
         assert!(d.observe(&o(&b)).unwrap().is_new());
@@ -1750,7 +1777,7 @@ mod tests {
                 let paths = set(&v);
                 let pkg = format!("p{package}");
                 let shot_bytes = Screenshot::Bytes(Arc::from(vec![*shot]));
-                let obs = Observed { paths: &paths, screenshot: Some(&shot_bytes), package: &pkg, activity: None, dialog: None };
+                let obs = Observed { paths: &paths, screenshot: Some(&shot_bytes), package: &pkg, activity: None, dialog: None, title: None };
                 // The rule, tried in order over every representative of the package.
                 let mut order: Vec<(f64, usize)> = reps
                     .iter()
@@ -1848,6 +1875,7 @@ mod dialog_tests {
             package: s.package(),
             activity: None,
             dialog: s.dialog_text_key(),
+            title: s.title_key(),
         })
         .unwrap()
     }
@@ -1921,5 +1949,98 @@ mod dialog_tests {
             ScreenDeduper::from_graph(&g, DedupConfig::default(), Box::new(AlwaysSame), None);
         assert!(observe(&mut resumed, &dialog("Sign out?", &[])).is_new());
         assert!(!observe(&mut resumed, &dialog("Clear the cache?", &[])).is_new());
+    }
+
+    /// A full screen: an app bar with an up button and `title`, a clickable row
+    /// labelled `row`, a text `body` under the bar, an edit field showing `typed`, and a
+    /// list of `items` (as a RecyclerView's cards).
+    fn page(title: &str, row: &str, body: &str, typed: &str, items: &[&str]) -> Screen {
+        let mut cards = String::new();
+        for (k, t) in items.iter().enumerate() {
+            let top = 1000 + 200 * k;
+            let _ = write!(
+                cards,
+                r#"<node class="android.view.ViewGroup" resource-id="p:id/card" clickable="true" package="p" bounds="[0,{top}][1080,{}]"><node class="android.widget.TextView" resource-id="p:id/item_title" text="{t}" package="p" bounds="[40,{}][1040,{}]"/></node>"#,
+                top + 200,
+                top + 20,
+                top + 90
+            );
+        }
+        let xml = format!(
+            r#"<hierarchy><node class="android.widget.FrameLayout" package="p" bounds="[0,0][1080,1920]"><node class="android.view.ViewGroup" resource-id="p:id/toolbar" package="p" bounds="[0,63][1080,210]"><node class="android.widget.ImageButton" content-desc="Navigate up" clickable="true" package="p" bounds="[0,63][147,210]"/><node class="android.widget.TextView" text="{title}" package="p" bounds="[187,93][900,180]"/></node><node class="android.widget.LinearLayout" resource-id="p:id/row" clickable="true" package="p" bounds="[0,210][1080,400]"><node class="android.widget.TextView" resource-id="android:id/title" text="{row}" package="p" bounds="[120,230][860,300]"/></node><node class="android.widget.EditText" resource-id="p:id/query" text="{typed}" clickable="true" package="p" bounds="[40,420][1040,520]"/><node class="android.widget.TextView" resource-id="p:id/body" text="{body}" package="p" bounds="[40,560][1040,640]"/><node class="androidx.recyclerview.widget.RecyclerView" resource-id="p:id/list" package="p" bounds="[0,1000][1080,1800]">{cards}</node></node></hierarchy>"#
+        );
+        Screen::parse(&xml, "page").unwrap()
+    }
+
+    #[test]
+    fn a_full_screen_is_titled_by_its_app_bar_not_by_its_content() {
+        let a = page("Notifications", "Sounds", "3 new", "", &["one", "two"]);
+        assert_eq!(a.title().as_deref(), Some("Notifications"));
+        // Rows, typed text, body text further down and list items are not the title.
+        let b = page("Notifications", "Vibrate", "12 new", "cats", &["three"]);
+        assert_eq!(a.title_key(), b.title_key());
+        assert_ne!(
+            a.title_key(),
+            page("Storage", "Sounds", "3 new", "", &["one", "two"]).title_key()
+        );
+        // Digit runs do not count ("Inbox (3)" and "Inbox (12)" are one page).
+        assert_eq!(
+            page("Inbox (3)", "", "", "", &[]).title_key(),
+            page("Inbox (12)", "", "", "", &[]).title_key()
+        );
+        // Without an app bar title, a text high on the screen names the page; one lower
+        // down (a caption, a body) does not, nor does a list item.
+        let no_bar = page("", "Sounds", "Welcome", "", &["one"]);
+        assert_eq!(
+            no_bar.title(),
+            None,
+            "the body sits below the upper quarter"
+        );
+        assert_eq!(dialog("Clear the cache?", &[]).title(), None);
+        assert_eq!(Screen::default().title(), None);
+    }
+
+    #[test]
+    fn pages_of_one_layout_with_other_titles_stay_apart_unless_the_rule_is_off() {
+        let (a, b) = (
+            page("Notifications", "Sounds", "", "", &[]),
+            page("Storage", "Sounds", "", "", &[]),
+        );
+        assert_eq!(a.control_paths(), b.control_paths(), "one structure");
+        let mut d = ScreenDeduper::xml_only(DEFAULT_TAU_XML);
+        assert_eq!(observe(&mut d, &a), DedupOutcome::New(ScreenId(0)));
+        assert_eq!(observe(&mut d, &b), DedupOutcome::New(ScreenId(1)));
+        // An item page of one template: other content, one title, one screen.
+        assert_eq!(
+            observe(
+                &mut d,
+                &page("Notifications", "Sounds", "Other body", "x", &["a"])
+            ),
+            DedupOutcome::Existing(ScreenId(0))
+        );
+        // A capture whose title is not shown (a collapsed header) is not told apart by it.
+        assert_eq!(
+            observe(&mut d, &page("", "Sounds", "", "", &[])),
+            DedupOutcome::Existing(ScreenId(0))
+        );
+        let mut off = ScreenDeduper::new(
+            DedupConfig {
+                title_text: false,
+                ..DedupConfig::default()
+            },
+            Box::new(AlwaysSame),
+        );
+        assert_eq!(observe(&mut off, &a), DedupOutcome::New(ScreenId(0)));
+        assert_eq!(observe(&mut off, &b), DedupOutcome::Existing(ScreenId(0)));
+        // A resumed deduper reads the titles from its graph.
+        let mut g = UiGraph::new("p");
+        let mut first = ScreenDeduper::xml_only(DEFAULT_TAU_XML);
+        first
+            .observe_into(&mut g, a.clone(), None, None, None)
+            .unwrap();
+        let mut resumed =
+            ScreenDeduper::from_graph(&g, DedupConfig::default(), Box::new(AlwaysSame), None);
+        assert!(observe(&mut resumed, &b).is_new());
+        assert!(!observe(&mut resumed, &a).is_new());
     }
 }

@@ -150,6 +150,22 @@ impl Node {
     }
 }
 
+/// Whether `class` is a container whose children scroll (their text is content).
+fn is_scrolling_class(class: &str) -> bool {
+    let short = class.rsplit('.').next().unwrap_or(class);
+    matches!(
+        short,
+        "RecyclerView"
+            | "ListView"
+            | "GridView"
+            | "ScrollView"
+            | "NestedScrollView"
+            | "HorizontalScrollView"
+            | "ViewPager"
+            | "ViewPager2"
+    )
+}
+
 /// A parsed screen: every node of every window, in document order (pre-order).
 ///
 /// Deserialising checks the tree ([`Screen::check_tree`]): a `graph.json` or checkpoint
@@ -563,6 +579,80 @@ impl Screen {
             }
         }
         Some(twox_hash::XxHash3_64::oneshot(text.as_bytes()))
+    }
+
+    /// The title of a full screen, `None` for a dialog or a screen without one: the first
+    /// text, in document order, of a node of the screen's package that a user reads as
+    /// the page's name rather than as content or as a control's label. Left out are
+    /// nodes inside a scrolling container (the scrollable flag, or a `RecyclerView`,
+    /// `ListView`, `GridView`, `ScrollView`, `ViewPager` class: list items, feeds, page
+    /// bodies), nodes that are or sit inside a clickable control (a row's or a button's
+    /// label), editable fields (`EditText`, password nodes: typed text and hints),
+    /// checkable nodes (a switch's `ON`/`OFF`), and nodes whose top edge lies below the
+    /// upper quarter of their window (a caption over a video, a body text: a title sits
+    /// in the app bar). Each run of digits counts as `#` ("3 new" is the title "# new"),
+    /// and surrounding white space is trimmed.
+    ///
+    /// On Android this is the toolbar's (or action bar's) title: a `TextView` without a
+    /// resource-id directly in the `Toolbar`, left of its action buttons, which names the
+    /// page ("Notifications", "Storage") while the content below changes from visit to
+    /// visit (see [`Screen::title_key`] and `DedupConfig::title_text`).
+    pub fn title(&self) -> Option<String> {
+        if self.is_dialog() {
+            return None;
+        }
+        let package = self.package();
+        // Per node: inside a scrolling container or a clickable control; its window
+        // root (nodes come in pre-order, parents first).
+        let mut excluded = vec![false; self.nodes.len()];
+        let mut root_of: Vec<usize> = (0..self.nodes.len()).collect();
+        for (i, n) in self.nodes.iter().enumerate() {
+            let parent = n.parent.map(|p| p as usize).filter(|p| *p < i);
+            if let Some(p) = parent {
+                root_of[i] = root_of[p];
+            }
+            let parent = parent.is_some_and(|p| excluded[p]);
+            excluded[i] =
+                parent || n.flags.scrollable || n.flags.clickable || is_scrolling_class(&n.class);
+            if excluded[i]
+                || n.flags.checkable
+                || n.flags.password
+                || n.class.ends_with("EditText")
+                || !(n.package.is_empty() || n.package == package)
+            {
+                continue;
+            }
+            let text = n.text.trim();
+            if text.is_empty() {
+                continue;
+            }
+            let window = self.nodes[root_of[i]].bounds;
+            if window.height() > 0 && n.bounds.top >= window.top + window.height() / 4 {
+                continue;
+            }
+            let mut title = String::with_capacity(text.len());
+            let mut digits = false;
+            for c in text.chars() {
+                if c.is_ascii_digit() {
+                    if !digits {
+                        title.push('#');
+                    }
+                    digits = true;
+                } else {
+                    digits = false;
+                    title.push(c);
+                }
+            }
+            return Some(title);
+        }
+        None
+    }
+
+    /// XXH3-64 of [`Screen::title`], `None` when the screen has no title (dialogs
+    /// included: their identity is [`Screen::dialog_text_key`]).
+    pub fn title_key(&self) -> Option<u64> {
+        self.title()
+            .map(|t| twox_hash::XxHash3_64::oneshot_with_seed(2, t.as_bytes()))
     }
 
     /// Canonical control path string of every node, in node order.

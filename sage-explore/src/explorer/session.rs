@@ -882,12 +882,14 @@ impl Session {
         let paths = screen.control_paths();
         let package = screen.package().to_string();
         let dialog = screen.dialog_text_key();
+        let title = screen.title_key();
         let obs = sage_graph::Observed {
             paths: &paths,
             screenshot: bytes.as_ref(),
             package: &package,
             activity,
             dialog,
+            title,
         };
         if let Some(c) = self.dedup.find(&obs).map_err(graph_err)? {
             if let Some(n) = self.graph.screen_mut(c.id) {
@@ -916,6 +918,7 @@ impl Session {
             package: &package,
             activity,
             dialog,
+            title,
         };
         let id = self
             .dedup

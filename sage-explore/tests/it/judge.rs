@@ -19,6 +19,7 @@ struct Seen {
     package: String,
     paths: ControlPathSet,
     dialog: Option<u64>,
+    title: Option<u64>,
     shot: Screenshot,
 }
 
@@ -49,6 +50,7 @@ impl Device for Recorder {
                 package: screen.package().to_string(),
                 paths: screen.control_paths(),
                 dialog: screen.dialog_text_key(),
+                title: screen.title_key(),
                 shot: Screenshot::Bytes(png.into()),
             });
         }

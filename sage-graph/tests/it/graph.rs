@@ -311,6 +311,7 @@ fn merges(a: &Screen, b: &Screen, tau: f64) -> bool {
                 package: s.package(),
                 activity: None,
                 dialog: s.dialog_text_key(),
+                title: s.title_key(),
             })
             .unwrap();
         if std::ptr::eq(s, b) {
