@@ -239,6 +239,38 @@ impl LayoutBands {
         }
         moved
     }
+
+    /// Whether `other` is this screen with its list scrolled: the same bands in place at
+    /// the top and at the bottom (the bars above and below the list, at least one each),
+    /// and between them a part of the same total height (within two grid rows) whose bands
+    /// are of the same kinds, in any order, number and height: every band of each pairs
+    /// with one of the other whose row patterns contain its own or lie within them. A feed
+    /// scrolled by a page shows other cards and its ad cards at other places and in
+    /// another number, which cuts the run of cards into other heights; a page with other
+    /// kinds of rows has row patterns the other lacks.
+    ///
+    /// # Complexity
+    /// O(b² · p²) for b bands of at most p row patterns each.
+    pub fn scrolled(&self, other: &LayoutBands) -> bool {
+        let kind = |a: &(u8, Vec<u32>), b: &(u8, Vec<u32>)| {
+            a.1.iter().all(|x| b.1.contains(x)) || b.1.iter().all(|x| a.1.contains(x))
+        };
+        let fits = |a: &(u8, Vec<u32>), b: &(u8, Vec<u32>)| a.0.abs_diff(b.0) <= 1 && kind(a, b);
+        let (a, b) = (&self.0, &other.0);
+        let n = a.len().min(b.len());
+        let top = (0..n).take_while(|&k| fits(&a[k], &b[k])).count();
+        let bottom = (0..n)
+            .take_while(|&k| fits(&a[a.len() - 1 - k], &b[b.len() - 1 - k]))
+            .count();
+        if top == 0 || bottom == 0 || top + bottom >= n {
+            return false;
+        }
+        let (a_mid, b_mid) = (&a[top..a.len() - bottom], &b[top..b.len() - bottom]);
+        let height = |m: &[(u8, Vec<u32>)]| m.iter().map(|x| u32::from(x.0)).sum::<u32>();
+        height(a_mid).abs_diff(height(b_mid)) <= 2
+            && a_mid.iter().all(|x| b_mid.iter().any(|y| kind(x, y)))
+            && b_mid.iter().all(|y| a_mid.iter().any(|x| kind(x, y)))
+    }
 }
 
 /// A visual judge on the layout of the two screenshots: they are the same screen when
@@ -350,6 +382,11 @@ impl LayoutJudge {
         Ok(self.look(a)?.bands.reordered(&self.look(b)?.bands))
     }
 
+    /// Whether `b` is `a` with its list scrolled (see [`LayoutBands::scrolled`]).
+    pub fn scrolled(&self, a: &Screenshot, b: &Screenshot) -> Result<bool> {
+        Ok(self.look(a)?.bands.scrolled(&self.look(b)?.bands))
+    }
+
     /// The signature of one screenshot (decoded once, then cached).
     pub fn signature(&self, shot: &Screenshot) -> Result<LayoutSignature> {
         Ok(self.look(shot)?.layout)
@@ -381,7 +418,8 @@ impl VisualJudge for LayoutJudge {
             (Some(a), Some(b)) => {
                 let (a, b) = (self.look(a)?, self.look(b)?);
                 let layout = a.layout.distance(&b.layout) <= self.max_distance
-                    || a.bands.reordered(&b.bands);
+                    || a.bands.reordered(&b.bands)
+                    || a.bands.scrolled(&b.bands);
                 Ok(layout && a.hash.dist(&b.hash) <= self.hash.max_distance())
             }
             _ => Ok(true),

@@ -9,7 +9,7 @@ use sage_explore::{
 };
 use sage_graph::{
     Action, AlwaysSame, ControlPathSet, DedupConfig, LayoutJudge, PerceptualHashJudge, Point,
-    Screen, ScreenDeduper, Screenshot, VisualJudge,
+    Screen, ScreenDeduper, Screenshot, Target, VisualJudge,
 };
 
 /// One in-app observation with a screenshot.
@@ -233,4 +233,88 @@ fn layout_judge_keeps_a_refreshed_feed_together() {
         refreshed > 0,
         "no recapture of one screen differed: the refreshes changed nothing"
     );
+}
+
+/// A cold start of `sim:gen:13` and `pages` page scrolls of its home feed (upward swipes
+/// through the middle of the list), observing after each: every page shows other cards,
+/// ad cards among them at other places and in another number.
+fn recorded_with_page_scrolls(seed: u64, pages: usize) -> Vec<Seen> {
+    let app = Arc::new(generate(seed, sage_explore::DEFAULT_SCREENS).unwrap());
+    let mut dev = Recorder {
+        inner: SimDevice::shared(app, seed).with_screenshots(true),
+        seen: Vec::new(),
+    };
+    let (w, h) = dev.screen_size();
+    dev.restart_app().unwrap();
+    // The first start asks for a permission: allow it.
+    for _ in 0..3 {
+        let o = dev.observe().unwrap();
+        let screen = Screen::parse(&o.xml, "<simulator>").unwrap();
+        let Some(node) = screen
+            .nodes
+            .iter()
+            .find(|n| n.flags.clickable && n.text == "Allow")
+        else {
+            break;
+        };
+        dev.perform(&Action::Tap {
+            target: Target::of(&screen, node),
+        })
+        .unwrap();
+    }
+    dev.seen.clear();
+    let (x, h) = ((w / 2) as i32, h as i32);
+    for _ in 0..pages {
+        dev.observe().unwrap();
+        dev.perform(&Action::Swipe {
+            from: Point { x, y: h * 3 / 4 },
+            to: Point { x, y: h / 4 },
+            target: None,
+        })
+        .unwrap();
+    }
+    dev.observe().unwrap();
+    dev.seen
+}
+
+/// Page-scrolling the home feed of `sim:gen:13` six times: every page of the feed (other
+/// cards, ad cards at other places) is one screen for the structure, the layout judge
+/// and the title.
+#[test]
+fn a_page_scrolled_feed_with_ad_cards_stays_one_screen() {
+    let seen = recorded_with_page_scrolls(13, 6);
+    let layout = LayoutJudge::default();
+    let first = &seen[0];
+    assert!(
+        seen.iter().all(|s| s.truth == first.truth),
+        "the scrolls left the feed"
+    );
+    let distinct = seen
+        .iter()
+        .enumerate()
+        .filter(|(i, s)| seen[..*i].iter().all(|t| t.shot != s.shot))
+        .count();
+    assert!(
+        distinct >= 4,
+        "{distinct} distinct pages of the feed: {:?}",
+        seen.iter().map(|s| &s.truth).collect::<Vec<_>>()
+    );
+    for (i, a) in seen.iter().enumerate() {
+        for b in &seen[..i] {
+            let s = a.paths.jaccard(&b.paths);
+            assert!(
+                s >= DedupConfig::default().tau_xml,
+                "page {i}: S_xml {s:.3} with an earlier page"
+            );
+            assert_eq!(a.title, b.title, "page {i}: another title");
+            assert!(
+                layout.same(Some(&b.shot), Some(&a.shot)).unwrap(),
+                "page {i} of {}: judged different (layout distance {}, bands reordered {}, scrolled {})",
+                a.truth,
+                layout.distance(&b.shot, &a.shot).unwrap(),
+                layout.reordered(&b.shot, &a.shot).unwrap(),
+                layout.scrolled(&b.shot, &a.shot).unwrap()
+            );
+        }
+    }
 }
