@@ -85,6 +85,10 @@ enum ExploreCommand {
     /// consecutive observations of one screen whose DroidBot state string changed
     /// without the action causing it (compare prints the simulator's).
     Churn(ChurnArgs),
+    /// What DroidBot's `get_possible_input` yields per screen and per list item, on
+    /// DroidBot runs (states/), uiautomator dumps and `sage explore` run folders
+    /// (graph.json): to hold simulated screens against real ones.
+    Inputs(InputsArgs),
     /// Dedup precision and recall of SAGE runs per visual judge (xml, phash, layout).
     #[command(long_about = crate::cmd_precision::LONG_ABOUT)]
     Precision(crate::cmd_precision::PrecisionArgs),
@@ -230,6 +234,79 @@ fn churn(a: &ChurnArgs) -> anyhow::Result<Outcome> {
             c.caused,
             c.spontaneous,
             c.churn() * 100.0
+        );
+    }
+    Ok(Outcome::Ok)
+}
+
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Each PATH is a DroidBot output folder (with states/), a `sage explore` run \
+folder (with graph.json: every screen of its graph) or a uiautomator dump or folder of dumps \
+(every .xml below it; files that do not parse are listed and passed over).
+
+Per path: screens, screens with a list (a RecyclerView, ListView or GridView with at least \
+three visible children), the median number of distinct DroidBot events per screen (all, list \
+screens, others; BACK not counted; identical views are one event), the median leaf touches \
+per screen, and per list item the mean leaves, the median and mean plain leaves (not \
+clickable, checkable or editable: DroidBot's touch on one lands on the item), the mean \
+clickable views inside an item and the shares of long-clickable items and of items with a \
+content-desc.
+
+Example:
+  sage explore inputs ../shared/fixtures/droidbot/habitica ../shared/fixtures/dumps
+  sage explore --app sim:gen:2 --policy oracle --steps 600 --seed 1 --out runs/o2 && sage explore inputs runs/o2"
+)]
+struct InputsArgs {
+    /// DroidBot folders, run folders, dumps or folders of dumps.
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<PathBuf>,
+    /// Print the per-path summaries (and every screen's counts) as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn inputs(a: &InputsArgs) -> anyhow::Result<Outcome> {
+    let mut rows = Vec::new();
+    for p in &a.paths {
+        let src = sage_explore::collect_inputs(p)
+            .with_context(|| format!("reading screens from {}", p.display()))?;
+        for s in &src.skipped {
+            eprintln!("passed over {s}");
+        }
+        let sum = sage_explore::summarise_inputs(&src.screens);
+        rows.push((src, sum));
+    }
+    if a.json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|(src, sum)| json!({"path": src.path, "kind": src.kind, "summary": sum, "screens": src.screens, "skipped": src.skipped}))
+            .collect();
+        print_json(&json!({ "sources": v }))?;
+        return Ok(Outcome::Ok);
+    }
+    println!(
+        "| source | kind | screens | list screens | distinct events / screen (median) | on list screens | on others | leaf touches / screen (median) | list items | leaves / item (mean) | plain leaves / item (median, mean) | clickables inside / item (mean) | long-clickable items | items with content-desc |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (src, s) in &rows {
+        println!(
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {:.1}, {:.2} | {:.2} | {:.0}% | {:.0}% |",
+            src.path,
+            src.kind,
+            s.screens,
+            s.list_screens,
+            s.distinct_median,
+            s.list_distinct_median,
+            s.other_distinct_median,
+            s.leaf_median,
+            s.items,
+            s.item_leaves_mean,
+            s.item_plain_leaves_median,
+            s.item_plain_leaves_mean,
+            s.item_inner_clickable_mean,
+            s.item_long_clickable_share * 100.0,
+            s.item_desc_share * 100.0,
         );
     }
     Ok(Outcome::Ok)
@@ -384,6 +461,7 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<Outcome> {
         Some(ExploreCommand::Compare(c)) => compare(&c),
         Some(ExploreCommand::Faults(f)) => faults(&f),
         Some(ExploreCommand::Churn(a)) => churn(&a),
+        Some(ExploreCommand::Inputs(a)) => inputs(&a),
         Some(ExploreCommand::Precision(p)) => crate::cmd_precision::run(&p),
         None => explore(&args.run),
     }

@@ -41,3 +41,7 @@ pub use explorer::{
     false_merges, files, load_run, normalised_bounds, recorded_settings, sage_candidates, save_run,
     semantic_signature, stopped, write_atomic,
 };
+pub use explorer::{
+    InputsSource, InputsSummary, ItemInputs, ScreenInputs, collect_inputs, screen_inputs,
+    summarise_inputs,
+};

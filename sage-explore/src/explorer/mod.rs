@@ -10,6 +10,7 @@ mod baseline;
 mod candidate;
 mod checkpoint;
 mod churn;
+mod inputs;
 mod metrics;
 mod oracle;
 mod output;
@@ -31,6 +32,10 @@ pub use candidate::{
 pub use checkpoint::{CHECKPOINT_FORMAT_VERSION, Checkpoint, EdgeDoc, GraphDoc, write_atomic};
 pub use churn::{
     ChurnAction, ChurnCount, ChurnNode, ChurnRecorder, ChurnTap, ChurnView, droidbot_run_churn,
+};
+pub use inputs::{
+    InputsSource, InputsSummary, ItemInputs, ScreenInputs, collect_inputs, screen_inputs,
+    summarise_inputs,
 };
 pub use metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 pub use oracle::OracleExplorer;

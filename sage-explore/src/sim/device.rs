@@ -88,6 +88,10 @@ pub(crate) enum SysDialog {
 /// Simulated seconds away from a feed after which re-entering it loads new items.
 pub(crate) const FEED_REENTRY_SECONDS: u64 = 300;
 
+/// Android's touch slop on the simulated 1080x1920 phone (`ViewConfiguration`'s 8 dp at
+/// 3x density): a touch that moves less than this is a press, not a drag.
+pub(crate) const TOUCH_SLOP: i32 = 24;
+
 /// The content of one feed (a `List` section with `feed`), kept for the app's lifetime
 /// on the device: item ids are publication order, the newest is `head - 1`, and a
 /// position shows the same item (same texts) until new items are prepended.
@@ -548,6 +552,17 @@ impl SimDevice {
         match op {
             Op::Tap(x, y) => {
                 let hit = self.current_layout().hit_at(x, y).clone();
+                self.on_hit(hit);
+            }
+            // A swipe that never leaves the touch slop is a press where it started,
+            // and a press on a view that is not long-clickable is a click when the
+            // finger lifts (`View.onTouchEvent`): DroidBot's scrolls
+            // (`ScrollEvent.send` drags from the view's centre to its centre for
+            // 500 ms) tap whatever lies under the scrollable's centre on a phone.
+            Op::Swipe(x1, y1, x2, y2)
+                if (x2 - x1).abs() <= TOUCH_SLOP && (y2 - y1).abs() <= TOUCH_SLOP =>
+            {
+                let hit = self.current_layout().hit_at(x1, y1).clone();
                 self.on_hit(hit);
             }
             Op::Swipe(x1, y1, x2, y2) => self.on_swipe(x1, y1, x2, y2),
