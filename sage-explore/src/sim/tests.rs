@@ -1424,3 +1424,24 @@ fn webview_pages_have_web_content_without_resource_ids() {
     // The toolbar is native: it keeps its resource-ids.
     assert!(s.nodes.iter().any(|n| n.resource_id.ends_with("/toolbar")));
 }
+
+/// DroidBot's scrolls drag from a list's centre to its centre: on a phone that press is
+/// a click on what lies under the centre, so the middle card opens; a real swipe
+/// scrolls and opens nothing.
+#[test]
+fn a_swipe_within_the_touch_slop_taps_and_a_longer_one_scrolls() {
+    let mut dev = started(Realism::all());
+    let s = look(&mut dev);
+    let list = s
+        .nodes
+        .iter()
+        .find(|n| n.resource_id.ends_with(":id/feed"))
+        .expect("a feed");
+    let c = list.bounds.center();
+    dev.swipe(c.x, c.y, c.x + 10, c.y - 10).unwrap();
+    assert_ne!(truth(&dev), "home", "the card under the centre opened");
+    dev.perform(&Action::Back).unwrap();
+    assert_eq!(truth(&dev), "home");
+    dev.swipe(c.x, c.y + 300, c.x, c.y - 300).unwrap();
+    assert_eq!(truth(&dev), "home", "a swipe scrolls");
+}
