@@ -418,6 +418,16 @@ fn write_apps_dataset(
     Ok(n)
 }
 
+/// Who acts in an online run of the comparison.
+enum Actor {
+    /// A trained model.
+    Learned(Arc<Model>),
+    /// A hand-written reference agent.
+    Reference(sage_eval::ReferenceAgent),
+    /// A trained model's agent, ready to act (with its name and episode log).
+    Agent(LearnedAgent),
+}
+
 /// A model of the comparison.
 struct Trained {
     name: String,
@@ -646,7 +656,8 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
     }
     phases.end("offline evaluation");
 
-    // 5. Online: the trained models act on the drifted apps B.
+    // 5. Online: the trained models act on the drifted apps B, and beside them the
+    // hand-written reference agents on the same tasks (what the tasks allow).
     let mut online = Vec::new();
     let mut online_no_prior = None;
     if a.tasks > 0 {
@@ -656,24 +667,51 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             bootstrap: BootstrapConfig { b: 0, ..boot },
             ..OnlineConfig::default()
         };
-        let bar = progress((test_apps.len() * (trained.len() - 1)) as u64, "online");
-        // Every (model, app) run alone, two at a time.
-        let jobs: Vec<(&Trained, &AppData)> = trained
+        let actors: Vec<(String, Actor)> = trained
             .iter()
             .skip(1)
+            .map(|m| (m.name.clone(), Actor::Learned(Arc::clone(&m.model))))
+            .chain(
+                [
+                    sage_eval::ReferenceAgent::NoPrior,
+                    sage_eval::ReferenceAgent::BlindFollow,
+                    sage_eval::ReferenceAgent::Gated,
+                ]
+                .into_iter()
+                .map(|r| (format!("{r} (hand-written)"), Actor::Reference(r))),
+            )
+            .collect();
+        let bar = progress((test_apps.len() * actors.len()) as u64, "online");
+        // Every (agent, app) run alone, two at a time.
+        let jobs: Vec<(&(String, Actor), &AppData)> = actors
+            .iter()
             .flat_map(|m| test_apps.iter().map(move |app| (m, app)))
             .collect();
-        let results = par_map(&jobs, |(m, app)| -> anyhow::Result<_> {
+        let results = par_map(&jobs, |((name, actor), app)| -> anyhow::Result<_> {
             let perturber = sage_perturb::Perturber::new(
                 &app.graph,
                 &app.priors,
                 sage_perturb::PerturbConfig::default(),
             )?;
             let trace = Arc::new(std::sync::Mutex::new(Vec::new()));
-            let agent = LearnedAgent::new(Arc::clone(&m.model))
-                .with_name(m.name.clone())
-                .with_trace(Arc::clone(&trace));
-            let mut make = || -> Box<dyn sage_eval::Agent> { Box::new(agent.clone()) };
+            // A fresh agent per episode: a clone of the learned one (sharing its trace),
+            // or a new reference agent.
+            let proto = match actor {
+                Actor::Learned(model) => Actor::Agent(
+                    LearnedAgent::new(Arc::clone(model))
+                        .with_name(name.clone())
+                        .with_trace(Arc::clone(&trace)),
+                ),
+                Actor::Reference(r) => Actor::Reference(*r),
+                Actor::Agent(agent) => Actor::Agent(agent.clone()),
+            };
+            let mut make = || -> Box<dyn sage_eval::Agent> {
+                match &proto {
+                    Actor::Agent(agent) => Box::new(agent.clone()),
+                    Actor::Reference(r) => r.build(&[]),
+                    Actor::Learned(model) => Box::new(LearnedAgent::new(Arc::clone(model))),
+                }
+            };
             let r = match sage_eval::evaluate_online(
                 &sage_eval::OnlineSetup {
                     app_v2: &app.v2,
@@ -702,7 +740,8 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
             "an online worker stopped early"
         );
         let mut results = results.into_iter();
-        for m in trained.iter().skip(1) {
+        let mut reference_none = None;
+        for (name, actor) in &actors {
             let mut runs: Vec<(String, OnlineReport)> = Vec::new();
             // The episode log: every step each episode answered, in episode order.
             let mut log = String::new();
@@ -716,27 +755,48 @@ fn run_compare(a: &CompareArgs) -> anyhow::Result<Outcome> {
                     runs.push((app.package.clone(), r));
                 }
             }
-            let path = a
-                .out
-                .join("eval")
-                .join(format!("online_{}_steps.jsonl", m.name));
-            std::fs::write(&path, log).with_context(|| format!("writing {}", path.display()))?;
+            let file = match actor {
+                Actor::Reference(r) => format!("reference_{r}"),
+                Actor::Learned(_) | Actor::Agent(_) => name.clone(),
+            };
+            if !matches!(actor, Actor::Reference(_)) {
+                let path = a
+                    .out
+                    .join("eval")
+                    .join(format!("online_{file}_steps.jsonl"));
+                std::fs::write(&path, log)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
             if runs.is_empty() {
                 continue;
             }
             let pooled = OnlineReport::pool(&runs, BootstrapConfig { b: 0, ..boot })?;
-            let path = a.out.join("eval").join(format!("online_{}.json", m.name));
+            let path = a.out.join("eval").join(format!("online_{file}.json"));
             sage_graph::write_atomic(
                 &path,
                 (serde_json::to_string_pretty(&pooled.to_json())? + "\n").as_bytes(),
             )
             .with_context(|| format!("writing {}", path.display()))?;
-            if m.model.config.regime == Regime::NoPrior {
-                online_no_prior = pooled.success.get(sage_eval::NO_PRIOR).copied();
-            }
+            let none = pooled.success.get(sage_eval::NO_PRIOR).copied();
+            let baseline = match actor {
+                Actor::Reference(r) => {
+                    if *r == sage_eval::ReferenceAgent::NoPrior {
+                        reference_none = none;
+                    }
+                    reference_none
+                }
+                Actor::Learned(m) => {
+                    if m.config.regime == Regime::NoPrior {
+                        online_no_prior = none;
+                    }
+                    online_no_prior
+                }
+                Actor::Agent(_) => online_no_prior,
+            };
             online.push(TableLine {
-                name: m.name.clone(),
+                name: name.clone(),
                 online: pooled,
+                baseline,
             });
         }
         bar.finish_and_clear();

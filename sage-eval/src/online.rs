@@ -91,6 +91,10 @@ pub struct Episode {
     pub unparsed: usize,
     /// The v2 screen the episode ended on.
     pub end: String,
+    /// The v2 screens the episode went through: the one it started on, then the one
+    /// each step left it on (what the simulator's truth says; agents never see it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub path: Vec<String>,
 }
 
 /// The online report of one agent.
@@ -439,6 +443,7 @@ fn run_episode(
         steps: 0,
         unparsed: 0,
         end: String::new(),
+        path: vec![dev.current_truth().id],
     };
     for _ in 0..step_limit {
         let obs = match dev.observe() {
@@ -492,6 +497,7 @@ fn run_episode(
             Err(e) => return Err(device_err(&e)),
         }
         history.push(text);
+        ep.path.push(dev.current_truth().id);
     }
     let end = dev.current_truth();
     ep.success = ep.terminated && end.id == task.target;
@@ -670,6 +676,7 @@ mod tests {
             steps: 3,
             unparsed: 0,
             end: String::new(),
+            path: Vec::new(),
         }
     }
 

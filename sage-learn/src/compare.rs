@@ -226,6 +226,9 @@ pub struct TableLine {
     pub name: String,
     /// The pooled online report.
     pub online: OnlineReport,
+    /// The success without a prior its gains are measured against: the no-prior
+    /// model's for a learned model, the no-prior reference agent's for a hand-written one.
+    pub baseline: Option<f64>,
 }
 
 /// The whole comparison, ready to print.
@@ -334,15 +337,17 @@ pub fn comparison_table(t: &ComparisonTable) -> String {
         let _ = writeln!(
             s,
             "## Online on the drifted apps B (v2, priors from the v1 graphs)\n\n\
-             Success of the no-prior model without a prior: {} %. Cells: success (%) per \
-             condition; Avg.: mean gain over the no-prior model (points).\n",
+             Success of the no-prior model without a prior: {} %. Cells: success (%) without a \
+             prior (None) and per condition; Avg. gain: mean gain over the no-prior baseline \
+             (points): the no-prior model's None for a learned model, the hand-written \
+             no-prior agent's for a hand-written one, on the same tasks.\n",
             pct(t.online_no_prior)
         );
         // COLUMN_TITLES lists the conditions in CONDITIONS order, then Avg.
         let titles = &sage_eval::COLUMN_TITLES[..CONDITIONS.len()];
         let _ = writeln!(
             s,
-            "| Model | {} | Avg. gain |\n|---|{}---:|",
+            "| Model | None | {} | Avg. gain |\n|---|---:|{}---:|",
             titles.join(" | "),
             "---:|".repeat(titles.len())
         );
@@ -353,13 +358,14 @@ pub fn comparison_table(t: &ComparisonTable) -> String {
                 .collect();
             let gains: Vec<f64> = CONDITIONS
                 .iter()
-                .filter_map(|c| Some(line.online.success.get(*c)? - t.online_no_prior?))
+                .filter_map(|c| Some(line.online.success.get(*c)? - line.baseline?))
                 .collect();
             let avg = (!gains.is_empty()).then(|| gains.iter().sum::<f64>() / gains.len() as f64);
             let _ = writeln!(
                 s,
-                "| {} | {} | {} |",
+                "| {} | {} | {} | {} |",
                 line.name,
+                pct(line.online.success.get(NO_PRIOR).copied()),
                 cells.join(" | "),
                 avg.map_or_else(|| "-".into(), |v| format!("{:+.1}", v * 100.0))
             );

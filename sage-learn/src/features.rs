@@ -25,15 +25,15 @@ const CROSS_BAG: usize = 32;
 const CLASS_BAG: usize = 8;
 
 /// Number of numeric context features before the bags.
-const CTX_NUM: usize = 34;
+const CTX_NUM: usize = 36;
 /// Length of a context vector.
 pub const CTX_DIM: usize = CTX_NUM + 2 * BAG + BAG;
 /// Number of numeric candidate features before the bags.
-const CAND_NUM: usize = 40;
+const CAND_NUM: usize = 48;
 /// Length of a candidate vector.
 pub const CAND_DIM: usize = CAND_NUM + LABEL_BAG + CLASS_BAG + CROSS_BAG;
 /// Number of numeric features of a prior step before its bag.
-const STEP_NUM: usize = 26;
+const STEP_NUM: usize = 27;
 /// Width of a prior step's bag of words.
 const STEP_BAG: usize = 16;
 /// Length of a prior-step vector (the trust head's input besides the context).
@@ -317,6 +317,46 @@ fn said(whole: &str) -> Said {
     }
 }
 
+/// What a person reads on each listed element: for a clickable element, the texts the
+/// list shows right after it (a dump lists a node's descendants after it) on about its
+/// line, before the next actionable element: the title of a row whose own name is only
+/// its resource id. Empty when none; an element that is not clickable reads its own label.
+fn captions(ex: &Example, el_tokens: &[BTreeSet<String>]) -> Vec<BTreeSet<String>> {
+    let actionable = |e: &Element| e.clickable || e.long_clickable || e.editable || e.scrollable;
+    let band = (ex.height / 16).max(1);
+    (0..ex.elements.len())
+        .map(|i| {
+            let e = &ex.elements[i];
+            let mut out = BTreeSet::new();
+            if !(e.clickable || e.long_clickable) {
+                return out;
+            }
+            for (o, t) in ex.elements[i + 1..].iter().zip(&el_tokens[i + 1..]).take(4) {
+                if actionable(o) {
+                    break;
+                }
+                if (o.y - e.y).abs() <= band {
+                    out.extend(t.iter().cloned());
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// [`captions`], or the element's own words where it has none.
+fn visible(
+    caps: &[BTreeSet<String>],
+    el_tokens: &[BTreeSet<String>],
+    i: usize,
+) -> BTreeSet<String> {
+    if caps[i].is_empty() {
+        el_tokens[i].clone()
+    } else {
+        caps[i].clone()
+    }
+}
+
 fn bucket(seed: u64, s: &str, n: usize) -> usize {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ seed;
     for b in s.as_bytes() {
@@ -357,6 +397,20 @@ pub fn featurize(ex: &Example) -> Featurized {
     let labels: Vec<String> = ex.elements.iter().map(|e| norm(&e.label)).collect();
     let el_tokens: Vec<BTreeSet<String>> = ex.elements.iter().map(|e| tokens(&e.label)).collect();
     let grounded = |s: &Said| !s.label.is_empty() && labels.contains(&s.label);
+    // The words shown on each element, and whether a step's control is on the screen
+    // by them (all of an actionable element's shown words are in the step's label):
+    // what still finds a row whose resource id, its listed name, changed.
+    let caps = captions(ex, &el_tokens);
+    let vis: Vec<BTreeSet<String>> = (0..ex.elements.len())
+        .map(|i| visible(&caps, &el_tokens, i))
+        .collect();
+    let shows = |i: usize, s: &Said| {
+        let e = &ex.elements[i];
+        (e.clickable || e.long_clickable)
+            && !vis[i].is_empty()
+            && coverage(&vis[i], &s.tokens) >= 1.0
+    };
+    let seen = |s: &Said| (0..ex.elements.len()).any(|i| shows(i, s));
 
     // Context.
     let mut ctx = vec![0.0f32; CTX_DIM];
@@ -393,7 +447,11 @@ pub fn featurize(ex: &Example) -> Featurized {
             ctx[14] = coverage(&goal, &steps[l - 1].tokens);
             ctx[15] = coverage(&goal, &all);
         }
+        if l > 0 {
+            ctx[35] = steps.iter().filter(|s| seen(s)).count() as f32 / l as f32;
+        }
         if let Some(next) = steps.get(h) {
+            ctx[34] = b(seen(next));
             ctx[11] = b(grounded(next));
             ctx[12] = el_tokens
                 .iter()
@@ -473,7 +531,8 @@ pub fn featurize(ex: &Example) -> Featurized {
     candidates.push(Candidate::Back);
     candidates.push(Candidate::Stop);
 
-    let step_rows = step_features(ex, &goal, &hist, &steps, &labels, &el_tokens);
+    let step_seen: Vec<bool> = steps.iter().map(|s| seen(s)).collect();
+    let step_rows = step_features(ex, &goal, &hist, &steps, &labels, &el_tokens, &step_seen);
 
     let n_el = ex.elements.len().max(1) as f32;
     let mut cand = vec![0.0f32; candidates.len() * CAND_DIM];
@@ -538,6 +597,20 @@ pub fn featurize(ex: &Example) -> Featurized {
                 f[38] = e.x as f32 / ex.width as f32;
             }
             f[39] = i as f32 / n_el;
+            // 40..: the same against the words shown on the element.
+            let v = &vis[i];
+            f[40] = b(!caps[i].is_empty());
+            f[41] = coverage(v, &goal);
+            f[42] = coverage(&goal, v);
+            if let Some(s) = steps.get(h) {
+                f[43] = b(shows(i, s));
+                f[44] = jaccard(v, &s.tokens);
+            }
+            f[45] = b(steps.get(h + 1).is_some_and(|s| shows(i, s)));
+            if let Some(j) = (h..l).find(|&j| shows(i, &steps[j])) {
+                f[46] = 1.0 - (j - h) as f32 / 5.0;
+            }
+            f[47] = b((0..h.min(l)).any(|j| shows(i, &steps[j])));
             let off = CAND_NUM;
             bag(&mut f[off..off + LABEL_BAG], 4, et);
             let cls: BTreeSet<String> = std::iter::once(e.class.to_lowercase()).collect();
@@ -576,6 +649,7 @@ fn step_features(
     steps: &[Said],
     labels: &[String],
     el_tokens: &[BTreeSet<String>],
+    seen: &[bool],
 ) -> Vec<f32> {
     let Some(p) = &ex.prior else {
         return Vec::new();
@@ -614,6 +688,7 @@ fn step_features(
         f[23] = coverage(&s.tokens, &pg);
         f[24] = coverage(&pg, &s.tokens);
         f[25] = b(hist.get(j).is_some_and(|x| x.kind == s.kind));
+        f[26] = b(seen.get(j).copied().unwrap_or(false));
         let words = p.steps.get(j).map(|t| tokens(t)).unwrap_or_default();
         bag(&mut f[STEP_NUM..], 7, &words);
     }

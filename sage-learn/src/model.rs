@@ -16,7 +16,7 @@ use crate::features::{CAND_DIM, CTX_DIM, Featurized, STEP_DIM};
 use crate::train::Regime;
 
 /// Version of `model.json`.
-pub const MODEL_FORMAT_VERSION: u32 = 2;
+pub const MODEL_FORMAT_VERSION: u32 = 3;
 /// The weights file of a model folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// The config file of a model folder.

@@ -414,3 +414,51 @@ fn features_do_not_depend_on_the_screenshot_size() {
         .all(|(x, y)| (x - y).abs() < 1e-2);
     assert!(close, "candidate features change with the screenshot size");
 }
+
+/// A row whose only name in the list is its resource id (`row settings`, later an
+/// obfuscated `d31z`) is still found by the title the list shows inside it: the
+/// shown-words features of the candidate that taps it are the same in both versions.
+#[test]
+fn a_row_is_found_by_its_shown_title_when_its_id_changes() {
+    let text = |label: &str, x: i32, y: i32| Element {
+        class: "TextView".into(),
+        clickable: false,
+        x,
+        ..element(label, y)
+    };
+    let screen = |a: &str, b: &str| Example {
+        goal: "Open Downloads in Settings".into(),
+        history: vec!["tap \"Profile\"".into()],
+        prior: Some(PromptPrior {
+            goal: "Open Downloads in Settings".into(),
+            steps: vec![
+                "On the Home screen; tap \"Profile\"; the Profile screen opens".into(),
+                "On the Profile screen; tap \"row settings\"; the Settings screen opens".into(),
+            ],
+        }),
+        elements: vec![
+            element(a, 400),
+            text("Settings", 200, 400),
+            element(b, 560),
+            text("About", 200, 560),
+        ],
+        coords: CoordSystem::Abs,
+        width: 1080,
+        height: 1920,
+    };
+    // Index 43: all the words shown on the element are in the next step's label.
+    let shown = |ex: &Example| {
+        let f = sage_learn::featurize(ex);
+        f.candidates
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| matches!(c, sage_learn::Candidate::Tap(_)))
+            .map(|(r, c)| (c.clone(), f.cand[r * sage_learn::CAND_DIM + 43]))
+            .collect::<Vec<_>>()
+    };
+    let readable = shown(&screen("row settings", "row about"));
+    let obfuscated = shown(&screen("d31z", "k2p9"));
+    assert_eq!(readable, obfuscated);
+    assert_eq!(readable[0], (sage_learn::Candidate::Tap(0), 1.0));
+    assert!(readable[1..].iter().all(|(_, v)| *v == 0.0), "{readable:?}");
+}
