@@ -167,6 +167,51 @@ struct Rendered<'a> {
     conditions: Vec<&'static str>,
 }
 
+/// Tokens the frameworks' chat templates add beyond the record's own text: the role
+/// markers of every turn (`<|im_start|>assistant\n` ... `<|im_end|>\n`), and the
+/// prompt LLaMA-Factory's `QwenToolUtils` or ms-swift's hermes agent template wraps a
+/// `tools` column in (about 600 bytes with 0.9.5 and 4.6.0).
+const TEMPLATE_TOKENS_PER_TURN: usize = 8;
+const TEMPLATE_TOKENS_TOOLS: usize = 1024;
+
+/// The training recipes' `cutoff_len` / `max_length` when every record is short: the
+/// common 4096; longer records raise it (see [`cutoff_for`]).
+pub(crate) const MIN_CUTOFF_LEN: usize = 4096;
+
+/// An upper bound of a record's length in tokens for a Qwen2-VL-family model: every
+/// image's `<|image_pad|>` tokens at the size the processors can feed at most (each
+/// side rounded up to a multiple of 28, one token per 28x28 pixels, plus
+/// `<|vision_start|>`/`<|vision_end|>`), the UTF-8 bytes of the text (a byte-level BPE
+/// token, as Qwen2's, is never shorter than one byte), and the chat template's own
+/// tokens.
+fn token_bound(r: &Rendered<'_>) -> usize {
+    let screen = &r.sample.input.screen;
+    let side = |v: u32| (v as usize).div_ceil(28);
+    let image = side(screen.width) * side(screen.height) + 2;
+    let text: usize = r
+        .prompt
+        .messages
+        .iter()
+        .map(|m| m.content.len() + m.role.len() + TEMPLATE_TOKENS_PER_TURN)
+        .sum();
+    let tools = r
+        .tools
+        .as_ref()
+        .map_or(0, |t| t.len() + TEMPLATE_TOKENS_TOOLS);
+    r.prompt.images.len() * image + text + tools + TEMPLATE_TOKENS_PER_TURN
+}
+
+/// The recipes' `cutoff_len` / `max_length` for records of at most `longest` tokens
+/// ([`token_bound`]): [`MIN_CUTOFF_LEN`], or `longest` rounded up to a multiple of 1024,
+/// so that neither framework truncates a record (LLaMA-Factory) or drops it (ms-swift's
+/// default `truncation_strategy: delete`).
+pub(crate) fn cutoff_for(longest: usize) -> usize {
+    longest
+        .div_ceil(1024)
+        .saturating_mul(1024)
+        .max(MIN_CUTOFF_LEN)
+}
+
 /// Renders one split's records. With `merge`, records of the same (task, step) whose
 /// messages and images are identical (the prompt does not show the prior, or two
 /// conditions happen to give the same prompt and answer) become one record listing all
@@ -262,7 +307,7 @@ fn render_split<'a>(
 }
 
 /// Writes one split's records. `array` writes a JSON array (ShareGPT), else JSON lines.
-/// Returns the number of records written.
+/// Returns the number of records written and the longest record's [`token_bound`].
 fn write_split(
     ds: &Dataset,
     samples: &[StepSample],
@@ -270,7 +315,7 @@ fn write_split(
     out: &mut dyn Write,
     array: bool,
     merge: bool,
-) -> DatasetResult<usize> {
+) -> DatasetResult<(usize, usize)> {
     let io = |e: std::io::Error| err::io("<output>", e);
     let records = render_split(ds, samples, teacher, merge)?;
     if array {
@@ -309,7 +354,8 @@ fn write_split(
         out.write_all(if records.is_empty() { b"]\n" } else { b"\n]\n" })
             .map_err(io)?;
     }
-    Ok(records.len())
+    let longest = records.iter().map(token_bound).max().unwrap_or(0);
+    Ok((records.len(), longest))
 }
 
 /// Writes `test_samples.jsonl`: one [`TestSample`] per test record, in the order of the
@@ -426,13 +472,16 @@ pub fn write_dataset(
     let ext = ds.config.format.extension();
     let array = ds.config.format == ExportFormat::Sharegpt;
     let mut written = [0usize; 2];
+    let mut longest = 0;
     for (n, (name, samples)) in [("train", &ds.train), ("test", &ds.test)]
         .into_iter()
         .enumerate()
     {
         let (path, mut w) = create(out, &format!("{name}.{ext}"))?;
-        written[n] =
+        let (records, bound) =
             write_split(ds, samples, teacher, &mut w, array, n == 1).map_err(|e| at(&path, e))?;
+        written[n] = records;
+        longest = longest.max(bound);
         finish(&path, w)?;
     }
     let (path, mut w) = create(out, "test_samples.jsonl")?;
@@ -447,7 +496,7 @@ pub fn write_dataset(
     stats.train.records = written[0];
     stats.test.records = written[1];
     write_json(out, "stats.json", &stats)?;
-    for (name, text) in super::recipe::recipes(ds, &stats) {
+    for (name, text) in super::recipe::recipes(ds, &stats, cutoff_for(longest)) {
         let (path, mut w) = create(out, name)?;
         w.write_all(text.as_bytes())
             .map_err(|e| err::io(&path, e))?;

@@ -95,7 +95,7 @@ pub(crate) fn dataset_info(ds: &Dataset) -> Option<serde_json::Value> {
 
 /// The LLaMA-Factory training YAML (`llamafactory-cli train llamafactory_sft.yaml`, run
 /// from the export folder).
-fn llamafactory_yaml(ds: &Dataset) -> String {
+fn llamafactory_yaml(ds: &Dataset, cutoff: usize) -> String {
     let budget = image_budget(ds);
     let mut y = String::with_capacity(1024);
     y.push_str(
@@ -126,9 +126,15 @@ fn llamafactory_yaml(ds: &Dataset) -> String {
          dataset_dir: .\n\
          dataset: sage_train\n\
          eval_dataset: sage_test\n\
-         template: qwen2_vl\n\
-         cutoff_len: 4096\n\
-         overwrite_cache: true\n\
+         template: qwen2_vl\n",
+    );
+    let _ = writeln!(
+        y,
+        "# no record is longer (image tokens + text bytes + template): none is truncated\n\
+         cutoff_len: {cutoff}"
+    );
+    y.push_str(
+        "overwrite_cache: true\n\
          preprocessing_num_workers: 4\n\
          \n### output\n\
          output_dir: saves/sage-lora\n\
@@ -153,7 +159,7 @@ fn llamafactory_yaml(ds: &Dataset) -> String {
 }
 
 /// The `swift sft` command (a POSIX shell script; extra arguments are passed on).
-fn swift_script(ds: &Dataset) -> String {
+fn swift_script(ds: &Dataset, cutoff: usize) -> String {
     let ext = ds.config.format.extension();
     let mut s = String::with_capacity(1024);
     s.push_str(
@@ -200,7 +206,7 @@ fn swift_script(ds: &Dataset) -> String {
          --per_device_eval_batch_size 1 \\\n  \
          --gradient_accumulation_steps 8 \\\n  \
          --learning_rate 1e-4 \\\n  \
-         --max_length 4096 \\\n  \
+         --max_length {cutoff} \\\n  \
          {agent}--output_dir \"$DIR/output-swift\" \\\n  \
          \"$@\"\n"
     );
@@ -319,15 +325,20 @@ fn readme(ds: &Dataset, stats: &DatasetStats) -> String {
 }
 
 /// The recipe files of an export: (file name, contents); with `--tool-format framework`
-/// only the recipe of the framework that reads the files.
-pub(crate) fn recipes(ds: &Dataset, stats: &DatasetStats) -> Vec<(&'static str, String)> {
+/// only the recipe of the framework that reads the files. `cutoff` is the recipes'
+/// `cutoff_len` / `max_length` (at least the longest record).
+pub(crate) fn recipes(
+    ds: &Dataset,
+    stats: &DatasetStats,
+    cutoff: usize,
+) -> Vec<(&'static str, String)> {
     let (lf, swift) = frameworks(ds);
     let mut out = vec![("README.md", readme(ds, stats))];
     if lf {
-        out.push(("llamafactory_sft.yaml", llamafactory_yaml(ds)));
+        out.push(("llamafactory_sft.yaml", llamafactory_yaml(ds, cutoff)));
     }
     if swift {
-        out.push(("swift_sft.sh", swift_script(ds)));
+        out.push(("swift_sft.sh", swift_script(ds, cutoff)));
     }
     out
 }

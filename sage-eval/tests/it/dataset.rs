@@ -1101,6 +1101,76 @@ fn default_exports_keep_targets_inside_the_image_the_model_sees() {
     assert!(readme.contains("532x952"), "{readme}");
 }
 
+/// The number after `key` in a recipe (`cutoff_len: N`, `--max_length N`).
+fn recipe_number(text: &str, key: &str) -> usize {
+    let rest = text
+        .split(key)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no {key} in {text}"));
+    let digits: String = rest
+        .trim_start()
+        .chars()
+        .take_while(char::is_ascii_digit)
+        .collect();
+    digits.parse().unwrap()
+}
+
+#[test]
+fn recipes_cutoff_holds_the_longest_record() {
+    // Screenshots of 1440x2560 kept at their size: 52 x 92 = 4,784 image tokens alone, so
+    // no record fits the common cutoff of 4096, and neither framework may truncate one
+    // (LLaMA-Factory's cutoff_len) or drop it (ms-swift's max_length, truncation_strategy
+    // delete).
+    let app = generated_app();
+    for entry in std::fs::read_dir(app.dir.path().join("shots")).unwrap() {
+        let path = entry.unwrap().path();
+        image::RgbImage::from_pixel(1440, 2560, image::Rgb([10, 80, 160]))
+            .save(&path)
+            .unwrap();
+    }
+    let records = perturbed(&app);
+    for (format, tool_format) in [
+        (ExportFormat::Sharegpt, sage_eval::ToolFormat::Text),
+        (ExportFormat::Swift, sage_eval::ToolFormat::Qwen),
+    ] {
+        let out = tempfile::tempdir().unwrap();
+        let mut cfg = config(PromptVariant::FullCot, format, CoordSystem::Abs, 3);
+        assert_eq!(cfg.max_pixels, None, "original size");
+        cfg.tool_format = tool_format;
+        build_into(&app, &records, cfg, out.path());
+        let yaml = std::fs::read_to_string(out.path().join("llamafactory_sft.yaml")).unwrap();
+        let sh = std::fs::read_to_string(out.path().join("swift_sft.sh")).unwrap();
+        let cutoff = recipe_number(&yaml, "\ncutoff_len:");
+        assert_eq!(recipe_number(&sh, "--max_length"), cutoff, "{sh}");
+        assert!(cutoff >= 4096 && cutoff % 1024 == 0, "{cutoff}");
+        // A record's tokens are at most its image's 28x28 cells (each side rounded up, as
+        // the processors may) plus one token per byte of text (byte-level BPE).
+        let ext = format.extension();
+        let mut recs = records_of(&out.path().join(format!("train.{ext}")));
+        recs.extend(records_of(&out.path().join(format!("test.{ext}"))));
+        assert!(!recs.is_empty());
+        let mut longest = 0;
+        for rec in &recs {
+            let w = rec["meta"]["image_width"].as_u64().unwrap() as usize;
+            let h = rec["meta"]["image_height"].as_u64().unwrap() as usize;
+            assert_eq!((w, h), (1440, 2560));
+            let text: usize = rec["messages"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|m| m["content"].as_str().unwrap().len())
+                .sum::<usize>()
+                + rec["tools"].as_str().map_or(0, str::len);
+            longest = longest.max(w.div_ceil(28) * h.div_ceil(28) + text);
+        }
+        assert!(longest > 4096, "premise: {longest}");
+        assert!(
+            longest <= cutoff,
+            "{longest} tokens > cutoff {cutoff} ({tool_format:?})"
+        );
+    }
+}
+
 #[test]
 fn aitz_default_export_keeps_targets_inside_the_image() {
     let file = Path::new(concat!(
