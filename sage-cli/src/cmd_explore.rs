@@ -83,7 +83,9 @@ enum ExploreCommand {
     Faults(FaultsArgs),
     /// Churn of DroidBot output folders (states/ and events/): the share of
     /// consecutive observations of one screen whose DroidBot state string changed
-    /// without the action causing it (compare prints the simulator's).
+    /// without the action causing it, and the share of events after which the state
+    /// string was the same (no effect DroidBot could see); compare prints the
+    /// simulator's.
     Churn(ChurnArgs),
     /// What DroidBot's `get_possible_input` yields per screen and per list item, on
     /// DroidBot runs (states/), uiautomator dumps and `sage explore` run folders
@@ -216,24 +218,29 @@ fn churn(a: &ChurnArgs) -> anyhow::Result<Outcome> {
     if a.json {
         let v: Vec<_> = rows
             .iter()
-            .map(|(d, c)| json!({"dir": d, "counts": c, "spontaneous_churn": c.churn()}))
+            .map(|(d, c)| {
+                json!({"dir": d, "counts": c, "spontaneous_churn": c.churn(), "ineffective_events": c.ineffective()})
+            })
             .collect();
         print_json(&json!({ "runs": v }))?;
         return Ok(Outcome::Ok);
     }
     println!(
-        "| run | event pairs | same screen | changed | caused by the action | spontaneous | churn |"
+        "| run | event pairs | same screen | changed | caused by the action | spontaneous | churn | unchanged events |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (d, c) in &rows {
         println!(
-            "| {d} | {} | {} | {} | {} | {} | {:.2}% |",
+            "| {d} | {} | {} | {} | {} | {} | {:.2}% | {:.1}% ({} of {}) |",
             c.pairs,
             c.same_screen,
             c.changed,
             c.caused,
             c.spontaneous,
-            c.churn() * 100.0
+            c.churn() * 100.0,
+            c.ineffective() * 100.0,
+            c.unchanged,
+            c.pairs
         );
     }
     Ok(Outcome::Ok)
@@ -313,7 +320,9 @@ fn inputs(a: &InputsArgs) -> anyhow::Result<Outcome> {
 }
 
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Example:\n  sage explore faults --apps 5 --steps 600 --rate 0.1")]
+#[command(
+    after_help = "Examples:\n  sage explore faults --apps 5 --steps 600 --rate 0.1\n  sage explore faults --apps 10 --screens 400 --archetype mixed"
+)]
 struct FaultsArgs {
     /// Number of generated apps (seeds 1..=N).
     #[arg(long, default_value_t = 5)]
@@ -327,6 +336,14 @@ struct FaultsArgs {
     /// Run seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Functional screens per generated app.
+    #[arg(long, default_value_t = sage_explore::DEFAULT_SCREENS)]
+    screens: usize,
+    /// The apps' structure: `tabs` (the default here), `mixed` (app N gets the
+    /// archetype seed N picks, as `sage explore compare` does) or another archetype for
+    /// all (see `sage sim generate --help`).
+    #[arg(long, value_name = "NAME", default_value = "tabs", value_parser = parse_archetype)]
+    archetype: ArchetypeChoice,
     /// Print the table as JSON.
     #[arg(long)]
     json: bool,
@@ -932,6 +949,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                 "mean_dedup_recall": mean(&rs, &|r| r.dedup.recall),
                 "churn": churn,
                 "spontaneous_churn": churn.churn(),
+                "ineffective_events": churn.ineffective(),
                 "curve": mean_curve(&rs, &marks).iter().map(|(m, t)| json!({"step": m, "mean_truth_screens_visited": t})).collect::<Vec<_>>(),
                 "steps_by_purpose": mean_purposes(&rs).iter().map(|(p, n)| (p.name().to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
             })
@@ -1017,10 +1035,10 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
     }
     println!();
     println!(
-        "| policy | truth@{} mean | min | coverage of reachable | share of oracle | SAGE / policy | dedup P | dedup R | spontaneous churn |",
+        "| policy | truth@{} mean | min | coverage of reachable | share of oracle | SAGE / policy | dedup P | dedup R | spontaneous churn | unchanged events |",
         c.steps
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for row in &summary {
         let f = |k: &str| row[k].as_f64().unwrap_or(0.0);
         let ratio = row["sage_ratio"]
@@ -1031,7 +1049,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
             .map_or_else(|| "-".to_string(), |x| format!("{:.1}%", x * 100.0));
         let ch = &row["churn"];
         println!(
-            "| {} | {:.1} | {} | {:.1}% | {share} | {ratio} | {:.3} | {:.3} | {:.2}% ({} of {}) |",
+            "| {} | {:.1} | {} | {:.1}% | {share} | {ratio} | {:.3} | {:.3} | {:.2}% ({} of {}) | {:.1}% ({} of {}) |",
             row["policy"].as_str().unwrap_or(""),
             f("mean_truth_screens_visited"),
             row["min_truth_screens_visited"],
@@ -1041,6 +1059,9 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
             f("spontaneous_churn") * 100.0,
             ch["spontaneous"],
             ch["same_screen"],
+            f("ineffective_events") * 100.0,
+            ch["unchanged"],
+            ch["pairs"],
         );
     }
     println!();
@@ -1104,7 +1125,8 @@ fn faults(f: &FaultsArgs) -> anyhow::Result<Outcome> {
         .map(|(a, ci)| {
             let mut s = SimRunSettings::new(Policy::Sage, f.seed, f.steps);
             s.faults = configs[*ci].1;
-            let r = run_cell(*a, None, Archetype::Tabs, &s).map(|cell| (*a, *ci, cell));
+            let r =
+                run_cell(*a, Some(f.screens), f.archetype.of(*a), &s).map(|cell| (*a, *ci, cell));
             bar.inc(1);
             r
         })

@@ -6,7 +6,9 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use rayon::prelude::*;
-use sage_explore::{Policy, SimRunReport, SimRunSettings, explore_sim, generate};
+use sage_explore::{
+    ArchetypeChoice, Policy, SimRunReport, SimRunSettings, explore_sim, generate_as,
+};
 use serde_json::json;
 
 use crate::util::{Outcome, print_json, progress};
@@ -24,7 +26,7 @@ screenshots). See docs/graph.md, \"The visual judge\".";
 /// Arguments of `sage explore precision`.
 #[derive(Debug, clap::Args)]
 #[command(
-    after_help = "Example:\n  sage explore precision --apps 10 --steps 600 --judge xml,phash,layout"
+    after_help = "Examples:\n  sage explore precision --apps 10 --steps 600 --judge xml,phash,layout\n  sage explore precision --apps 10 --screens 400 --archetype mixed --judge xml,layout"
 )]
 pub struct PrecisionArgs {
     /// Number of generated apps (seeds 1..=N).
@@ -36,6 +38,14 @@ pub struct PrecisionArgs {
     /// Run seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Functional screens per generated app.
+    #[arg(long, default_value_t = sage_explore::DEFAULT_SCREENS)]
+    screens: usize,
+    /// The apps' structure: `tabs` (the default here), `mixed` (app N gets the
+    /// archetype seed N picks, as `sage explore compare` does) or another archetype for
+    /// all (see `sage sim generate --help`).
+    #[arg(long, value_name = "NAME", default_value = "tabs", value_parser = parse_archetype)]
+    archetype: ArchetypeChoice,
     /// Judges to measure (comma-separated): xml, phash, layout.
     #[arg(long, value_delimiter = ',', value_parser = parse_judge, default_value = "xml,phash,layout")]
     judge: Vec<String>,
@@ -49,6 +59,10 @@ pub struct PrecisionArgs {
     /// Print the rows as JSON.
     #[arg(long)]
     json: bool,
+}
+
+fn parse_archetype(s: &str) -> Result<ArchetypeChoice, String> {
+    ArchetypeChoice::parse(s).map_err(|e| e.to_string())
 }
 
 fn parse_judge(s: &str) -> Result<String, String> {
@@ -100,8 +114,9 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
     let rows: Vec<(u64, &str, SimRunReport)> = jobs
         .par_iter()
         .map(|&(a, j)| {
-            let app = generate(a, sage_explore::DEFAULT_SCREENS)
-                .with_context(|| format!("generating app {a}"))?;
+            let kind = p.archetype.of(a);
+            let app = generate_as(a, p.screens, kind)
+                .with_context(|| format!("generating app {a} ({kind})"))?;
             let (_, report) = explore_sim(
                 Arc::new(app),
                 &settings(j, p.seed, p.steps, p.tau),
@@ -218,9 +233,11 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
     }
     println!();
     println!(
-        "{} runs of {} steps (seed {}) in {:.1}s",
+        "{} runs of {} steps ({} screens, archetype {}, seed {}) in {:.1}s",
         rows.len(),
         p.steps,
+        p.screens,
+        p.archetype.name(),
         p.seed,
         started.elapsed().as_secs_f64()
     );
