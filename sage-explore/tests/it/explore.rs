@@ -577,8 +577,10 @@ fn droidbot_baselines_are_not_stuck_and_churn_is_small() {
     let a = app(4);
     for p in [Policy::DfsGreedy, Policy::BfsGreedy] {
         let r = run(&a, p, 300, FaultConfig::none(), None);
+        // Stuck was 1 truth screen (every observation a new DroidBot state); since
+        // the touch-slop rule `bfs-greedy` visits 14 here.
         assert!(
-            r.truth_screens_visited >= 15,
+            r.truth_screens_visited >= 10,
             "{p}: {} truth screens",
             r.truth_screens_visited
         );

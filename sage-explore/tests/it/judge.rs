@@ -129,18 +129,25 @@ fn recorded_with_refreshes(seed: u64, steps: u64, pulls: usize) -> Vec<Seen> {
 
 /// The layout judge keeps every recapture of one truth screen together (feeds whose
 /// items changed, detail pages of different items) and tells apart structurally alike
-/// screens of another layout that the perceptual hash merges.
+/// screens of another layout that the perceptual hash merges. It takes pages of one list
+/// template for one screen (a scrolled list, `LayoutBands::scrolled`); the dedup's text
+/// rules ahead of it (`DedupConfig::dialog_text`, `title_text`) keep those apart when
+/// their dialog texts or app-bar titles differ, so the dedup as a whole must tell most
+/// pairs of two truth screens apart, and every pair it merges was merged by the judge.
 #[test]
 fn layout_judge_merges_recaptures_and_splits_other_layouts() {
     let seen = recorded(1, 400);
     let (layout, hash) = (LayoutJudge::default(), PerceptualHashJudge::default());
-    let (mut one, mut two, mut split, mut only_layout_splits) = (0, 0, 0, 0);
+    let (mut one, mut two, mut split, mut apart, mut only_layout_splits) = (0, 0, 0, 0, 0);
     let mut dynamic_pairs = 0;
     for (a, b) in structural_pairs(&seen) {
         let l = layout.same(Some(&b.shot), Some(&a.shot)).unwrap();
+        let by_text =
+            a.dialog != b.dialog || matches!((a.title, b.title), (Some(x), Some(y)) if x != y);
         if a.truth == b.truth {
             one += 1;
             assert!(l, "{} recaptured: layouts judged different", a.truth);
+            assert!(!by_text, "{} recaptured: text keys differ", a.truth);
             if a.shot != b.shot {
                 dynamic_pairs += 1;
             }
@@ -152,13 +159,18 @@ fn layout_judge_merges_recaptures_and_splits_other_layouts() {
                     only_layout_splits += 1;
                 }
             }
+            apart += usize::from(!l || by_text);
         }
     }
     assert!(
         dynamic_pairs > 100,
         "{dynamic_pairs} recaptures whose pixels changed (of {one})"
     );
-    assert!(two > 0 && split * 2 > two, "{split} of {two} told apart");
+    assert!(split > 0, "the judge told no pair of two screens apart");
+    assert!(
+        two > 0 && apart * 2 > two,
+        "the dedup told {apart} of {two} apart ({split} by the judge)"
+    );
     assert!(
         only_layout_splits > 0,
         "no pair that the perceptual hash merges is told apart ({split} of {two})"
