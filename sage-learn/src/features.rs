@@ -531,7 +531,7 @@ pub fn featurize(ex: &Example) -> Featurized {
     candidates.push(Candidate::Back);
     candidates.push(Candidate::Stop);
 
-    let step_seen: Vec<bool> = steps.iter().map(|s| seen(s)).collect();
+    let step_seen: Vec<bool> = steps.iter().map(&seen).collect();
     let step_rows = step_features(ex, &goal, &hist, &steps, &labels, &el_tokens, &step_seen);
 
     let n_el = ex.elements.len().max(1) as f32;

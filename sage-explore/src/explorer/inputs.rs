@@ -344,7 +344,7 @@ fn median(mut v: Vec<u32>) -> f64 {
     if n % 2 == 1 {
         f64::from(v[n / 2])
     } else {
-        (f64::from(v[n / 2 - 1]) + f64::from(v[n / 2])) / 2.0
+        f64::midpoint(f64::from(v[n / 2 - 1]), f64::from(v[n / 2]))
     }
 }
 
