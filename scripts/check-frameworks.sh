@@ -240,7 +240,7 @@ fi
 # ---------------------------------------------------------------- loaders
 CHECK_PY=$WORK/check_images.py
 cat >"$CHECK_PY" <<'PY'
-import json, os, re
+import json, os, re, sys, time
 def records(path):
     with open(path) as f:
         if path.endswith(".jsonl"):
@@ -292,6 +292,17 @@ class Totals(dict):
     def __init__(self):
         super().__init__(exports=0, records=0, loaded=0, bad_size=0, bad_target=0,
                          bad_tokens=0, no_labels=0, longest=0, over_cutoff=0, seconds=0.0)
+        self.start = time.time()
+    def export_done(self, tag, export, loaded, n_records, began):
+        """Counts an export's loaded records and prints its progress line."""
+        self["loaded"] += loaded
+        secs = time.time() - began
+        print(f"[{tag}] {export}: {loaded}/{n_records} records in {secs:.1f} s "
+              f"({n_records / max(secs, 1e-9):.1f}/s); so far {self['loaded']}/{self['records']} "
+              f"in {time.time() - self.start:.0f} s", file=sys.stderr, flush=True)
+    def save(self, path):
+        self["seconds"] = round(time.time() - self.start, 1)
+        json.dump(self, open(path, "w"))
 PY
 
 export MAX_RECORDS
@@ -315,7 +326,6 @@ model, result, exports = sys.argv[1], sys.argv[3], sys.argv[4:]
 cap = int(os.environ["MAX_RECORDS"])
 t = Totals()
 built = {}  # image_max_pixels -> (tokenizer module, template)
-start = time.time()
 for d in exports:
     # An export is for LLaMA-Factory when it carries its recipe (all but --tool-format
     # framework --format swift, whose tool_call turns are ms-swift's).
@@ -384,13 +394,8 @@ for d in exports:
             size = sizes[path]
             t["bad_size"] += size != (r["meta"]["image_width"], r["meta"]["image_height"])
             t["bad_target"] += check_targets(r, size)
-    t["loaded"] += loaded
-    secs = time.time() - began
-    print(f"[lf] {d}: {loaded}/{n_records} records in {secs:.1f} s "
-          f"({n_records / max(secs, 1e-9):.1f}/s); so far {t['loaded']}/{t['records']} "
-          f"in {time.time() - start:.0f} s", file=sys.stderr, flush=True)
-t["seconds"] = round(time.time() - start, 1)
-json.dump(t, open(result, "w"))
+    t.export_done("lf", d, loaded, n_records, began)
+t.save(result)
 PY
 LF_PID=$!
 # ms-swift: one process; per export its load_dataset(strict=True) and one template (the
@@ -405,7 +410,6 @@ cap = int(os.environ["MAX_RECORDS"])
 processor = get_processor(model, model_type="qwen2_5_vl")
 image_id = processor.tokenizer.convert_tokens_to_ids("<|image_pad|>")
 t = Totals()
-start = time.time()
 for d in exports:
     # An export is for ms-swift when it carries its recipe (all but --tool-format
     # framework --format sharegpt, whose function_call turns are LLaMA-Factory's).
@@ -458,13 +462,8 @@ for d in exports:
                 size = (int(grid[2]) * 14, int(grid[1]) * 14)
                 t["bad_size"] += size != (rec["meta"]["image_width"], rec["meta"]["image_height"])
                 t["bad_target"] += check_targets(rec, size)
-    t["loaded"] += loaded
-    secs = time.time() - began
-    print(f"[swift] {d}: {loaded}/{n_records} records in {secs:.1f} s "
-          f"({n_records / max(secs, 1e-9):.1f}/s); so far {t['loaded']}/{t['records']} "
-          f"in {time.time() - start:.0f} s", file=sys.stderr, flush=True)
-t["seconds"] = round(time.time() - start, 1)
-json.dump(t, open(result, "w"))
+    t.export_done("swift", d, loaded, n_records, began)
+t.save(result)
 PY
 wait "$LF_PID" || true
 log "loaders done in $(( $(date +%s) - LOAD_START )) s"

@@ -219,7 +219,7 @@ fn churn(a: &ChurnArgs) -> anyhow::Result<Outcome> {
         let v: Vec<_> = rows
             .iter()
             .map(|(d, c)| {
-                json!({"dir": d, "counts": c, "spontaneous_churn": c.churn(), "ineffective_events": c.ineffective()})
+                json!({"dir": d, "counts": c, "spontaneous_churn": c.churn(), "unchanged_events": c.unchanged(), "unchanged_share": c.unchanged_share()})
             })
             .collect();
         print_json(&json!({ "runs": v }))?;
@@ -238,8 +238,8 @@ fn churn(a: &ChurnArgs) -> anyhow::Result<Outcome> {
             c.caused,
             c.spontaneous,
             c.churn() * 100.0,
-            c.ineffective() * 100.0,
-            c.unchanged,
+            c.unchanged_share() * 100.0,
+            c.unchanged(),
             c.pairs
         );
     }
@@ -336,14 +336,8 @@ struct FaultsArgs {
     /// Run seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Functional screens per generated app.
-    #[arg(long, default_value_t = sage_explore::DEFAULT_SCREENS)]
-    screens: usize,
-    /// The apps' structure: `tabs` (the default here), `mixed` (app N gets the
-    /// archetype seed N picks, as `sage explore compare` does) or another archetype for
-    /// all (see `sage sim generate --help`).
-    #[arg(long, value_name = "NAME", default_value = "tabs", value_parser = parse_archetype)]
-    archetype: ArchetypeChoice,
+    #[command(flatten)]
+    shape: AppShape,
     /// Print the table as JSON.
     #[arg(long)]
     json: bool,
@@ -860,8 +854,22 @@ pub fn curves_svg(title: &str, policies: &[(String, Vec<(u64, f64)>)]) -> String
     sage_eval::line_chart(title, "steps", "truth screens visited (mean)", &series)
 }
 
-fn parse_archetype(s: &str) -> Result<ArchetypeChoice, String> {
+pub(crate) fn parse_archetype(s: &str) -> Result<ArchetypeChoice, String> {
     ArchetypeChoice::parse(s).map_err(|e| e.to_string())
+}
+
+/// The generated apps of `sage explore faults` and `precision`: apps 1..=N of this
+/// size and structure.
+#[derive(Debug, clap::Args)]
+pub(crate) struct AppShape {
+    /// Functional screens per generated app.
+    #[arg(long, default_value_t = sage_explore::DEFAULT_SCREENS)]
+    pub(crate) screens: usize,
+    /// The apps' structure: `tabs` (the default here), `mixed` (app N gets the
+    /// archetype seed N picks, as `sage explore compare` does) or another archetype for
+    /// all (see `sage sim generate --help`).
+    #[arg(long, value_name = "NAME", default_value = "tabs", value_parser = parse_archetype)]
+    pub(crate) archetype: ArchetypeChoice,
 }
 
 fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
@@ -949,7 +957,8 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                 "mean_dedup_recall": mean(&rs, &|r| r.dedup.recall),
                 "churn": churn,
                 "spontaneous_churn": churn.churn(),
-                "ineffective_events": churn.ineffective(),
+                "unchanged_events": churn.unchanged(),
+                "unchanged_share": churn.unchanged_share(),
                 "curve": mean_curve(&rs, &marks).iter().map(|(m, t)| json!({"step": m, "mean_truth_screens_visited": t})).collect::<Vec<_>>(),
                 "steps_by_purpose": mean_purposes(&rs).iter().map(|(p, n)| (p.name().to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
             })
@@ -1059,8 +1068,8 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
             f("spontaneous_churn") * 100.0,
             ch["spontaneous"],
             ch["same_screen"],
-            f("ineffective_events") * 100.0,
-            ch["unchanged"],
+            f("unchanged_share") * 100.0,
+            row["unchanged_events"],
             ch["pairs"],
         );
     }
@@ -1125,8 +1134,8 @@ fn faults(f: &FaultsArgs) -> anyhow::Result<Outcome> {
         .map(|(a, ci)| {
             let mut s = SimRunSettings::new(Policy::Sage, f.seed, f.steps);
             s.faults = configs[*ci].1;
-            let r =
-                run_cell(*a, Some(f.screens), f.archetype.of(*a), &s).map(|cell| (*a, *ci, cell));
+            let r = run_cell(*a, Some(f.shape.screens), f.shape.archetype.of(*a), &s)
+                .map(|cell| (*a, *ci, cell));
             bar.inc(1);
             r
         })

@@ -6,9 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use rayon::prelude::*;
-use sage_explore::{
-    ArchetypeChoice, Policy, SimRunReport, SimRunSettings, explore_sim, generate_as,
-};
+use sage_explore::{Policy, SimRunReport, SimRunSettings, explore_sim, generate_as};
 use serde_json::json;
 
 use crate::util::{Outcome, print_json, progress};
@@ -38,14 +36,8 @@ pub struct PrecisionArgs {
     /// Run seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Functional screens per generated app.
-    #[arg(long, default_value_t = sage_explore::DEFAULT_SCREENS)]
-    screens: usize,
-    /// The apps' structure: `tabs` (the default here), `mixed` (app N gets the
-    /// archetype seed N picks, as `sage explore compare` does) or another archetype for
-    /// all (see `sage sim generate --help`).
-    #[arg(long, value_name = "NAME", default_value = "tabs", value_parser = parse_archetype)]
-    archetype: ArchetypeChoice,
+    #[command(flatten)]
+    shape: crate::cmd_explore::AppShape,
     /// Judges to measure (comma-separated): xml, phash, layout.
     #[arg(long, value_delimiter = ',', value_parser = parse_judge, default_value = "xml,phash,layout")]
     judge: Vec<String>,
@@ -59,10 +51,6 @@ pub struct PrecisionArgs {
     /// Print the rows as JSON.
     #[arg(long)]
     json: bool,
-}
-
-fn parse_archetype(s: &str) -> Result<ArchetypeChoice, String> {
-    ArchetypeChoice::parse(s).map_err(|e| e.to_string())
 }
 
 fn parse_judge(s: &str) -> Result<String, String> {
@@ -114,8 +102,8 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
     let rows: Vec<(u64, &str, SimRunReport)> = jobs
         .par_iter()
         .map(|&(a, j)| {
-            let kind = p.archetype.of(a);
-            let app = generate_as(a, p.screens, kind)
+            let kind = p.shape.archetype.of(a);
+            let app = generate_as(a, p.shape.screens, kind)
                 .with_context(|| format!("generating app {a} ({kind})"))?;
             let (_, report) = explore_sim(
                 Arc::new(app),
@@ -236,8 +224,8 @@ pub fn run(p: &PrecisionArgs) -> anyhow::Result<Outcome> {
         "{} runs of {} steps ({} screens, archetype {}, seed {}) in {:.1}s",
         rows.len(),
         p.steps,
-        p.screens,
-        p.archetype.name(),
+        p.shape.screens,
+        p.shape.archetype.name(),
         p.seed,
         started.elapsed().as_secs_f64()
     );

@@ -150,6 +150,23 @@ impl Node {
     }
 }
 
+/// Appends `text` to `out` with each run of ASCII digits as one `#` ("Inbox (12)" is
+/// "Inbox (#)"): counters and times do not change a text identity.
+fn push_masking_digits(out: &mut String, text: &str) {
+    let mut digits = false;
+    for c in text.chars() {
+        if c.is_ascii_digit() {
+            if !digits {
+                out.push('#');
+            }
+            digits = true;
+        } else {
+            digits = false;
+            out.push(c);
+        }
+    }
+}
+
 /// Whether `class` is a container whose children scroll (their text is content).
 fn is_scrolling_class(class: &str) -> bool {
     let short = class.rsplit('.').next().unwrap_or(class);
@@ -563,18 +580,7 @@ impl Screen {
                 if t.is_empty() {
                     continue;
                 }
-                let mut digits = false;
-                for c in t.chars() {
-                    if c.is_ascii_digit() {
-                        if !digits {
-                            text.push('#');
-                        }
-                        digits = true;
-                    } else {
-                        digits = false;
-                        text.push(c);
-                    }
-                }
+                push_masking_digits(&mut text, t);
                 text.push('\u{1f}');
             }
         }
@@ -631,18 +637,7 @@ impl Screen {
                 continue;
             }
             let mut title = String::with_capacity(text.len());
-            let mut digits = false;
-            for c in text.chars() {
-                if c.is_ascii_digit() {
-                    if !digits {
-                        title.push('#');
-                    }
-                    digits = true;
-                } else {
-                    digits = false;
-                    title.push(c);
-                }
-            }
+            push_masking_digits(&mut title, text);
             return Some(title);
         }
         None

@@ -344,19 +344,6 @@ fn captions(ex: &Example, el_tokens: &[BTreeSet<String>]) -> Vec<BTreeSet<String
         .collect()
 }
 
-/// [`captions`], or the element's own words where it has none.
-fn visible(
-    caps: &[BTreeSet<String>],
-    el_tokens: &[BTreeSet<String>],
-    i: usize,
-) -> BTreeSet<String> {
-    if caps[i].is_empty() {
-        el_tokens[i].clone()
-    } else {
-        caps[i].clone()
-    }
-}
-
 fn bucket(seed: u64, s: &str, n: usize) -> usize {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ seed;
     for b in s.as_bytes() {
@@ -399,10 +386,13 @@ pub fn featurize(ex: &Example) -> Featurized {
     let grounded = |s: &Said| !s.label.is_empty() && labels.contains(&s.label);
     // The words shown on each element, and whether a step's control is on the screen
     // by them (all of an actionable element's shown words are in the step's label):
-    // what still finds a row whose resource id, its listed name, changed.
+    // what still finds a row whose resource id, its listed name, changed. An element
+    // that shows no words of its own reads its label.
     let caps = captions(ex, &el_tokens);
-    let vis: Vec<BTreeSet<String>> = (0..ex.elements.len())
-        .map(|i| visible(&caps, &el_tokens, i))
+    let vis: Vec<BTreeSet<String>> = caps
+        .iter()
+        .zip(&el_tokens)
+        .map(|(c, own)| if c.is_empty() { own } else { c }.clone())
         .collect();
     let shows = |i: usize, s: &Said| {
         let e = &ex.elements[i];
@@ -411,6 +401,7 @@ pub fn featurize(ex: &Example) -> Featurized {
             && coverage(&vis[i], &s.tokens) >= 1.0
     };
     let seen = |s: &Said| (0..ex.elements.len()).any(|i| shows(i, s));
+    let step_seen: Vec<bool> = steps.iter().map(seen).collect();
 
     // Context.
     let mut ctx = vec![0.0f32; CTX_DIM];
@@ -446,12 +437,10 @@ pub fn featurize(ex: &Example) -> Featurized {
             let all: BTreeSet<String> = steps.iter().flat_map(|s| s.tokens.clone()).collect();
             ctx[14] = coverage(&goal, &steps[l - 1].tokens);
             ctx[15] = coverage(&goal, &all);
-        }
-        if l > 0 {
-            ctx[35] = steps.iter().filter(|s| seen(s)).count() as f32 / l as f32;
+            ctx[35] = step_seen.iter().filter(|x| **x).count() as f32 / l as f32;
         }
         if let Some(next) = steps.get(h) {
-            ctx[34] = b(seen(next));
+            ctx[34] = b(step_seen[h]);
             ctx[11] = b(grounded(next));
             ctx[12] = el_tokens
                 .iter()
@@ -531,7 +520,6 @@ pub fn featurize(ex: &Example) -> Featurized {
     candidates.push(Candidate::Back);
     candidates.push(Candidate::Stop);
 
-    let step_seen: Vec<bool> = steps.iter().map(&seen).collect();
     let step_rows = step_features(ex, &goal, &hist, &steps, &labels, &el_tokens, &step_seen);
 
     let n_el = ex.elements.len().max(1) as f32;

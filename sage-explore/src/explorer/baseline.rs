@@ -35,7 +35,7 @@ use std::fmt::Write as _;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sage_graph::{Action, Screen, Target};
+use sage_graph::{Action, Node, Screen, Target};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::{actionable, editable, fnv1a};
@@ -160,15 +160,10 @@ fn back_event(state: &str) -> InputEvent {
     }
 }
 
-/// DroidBot's possible inputs of a screen (`DeviceState.get_possible_input`, without
-/// BACK), in its order: touches on clickable views, four scrolls on scrollable views,
-/// touches on checkable views, long touches on long-clickable views, text on editable
-/// views, then touches on every leaf not excluded. (DroidBot means to leave out the
-/// children of clickable views but does not: its `set.union` result is dropped; so do
-/// we.) Keys are DroidBot's event strings for state `state` (see
-/// [`droidbot_state_key`]); two events with one key are one event to the search.
-pub fn droidbot_inputs(activity: Option<&str>, state: &str, screen: &Screen) -> Vec<InputEvent> {
-    let enabled: Vec<usize> = screen
+/// The views `get_possible_input` looks at, in node order: enabled and visible
+/// ([`actionable`]), the system bars' backgrounds left out.
+pub(crate) fn droidbot_enabled(screen: &Screen) -> Vec<usize> {
+    screen
         .nodes
         .iter()
         .enumerate()
@@ -178,7 +173,24 @@ pub fn droidbot_inputs(activity: Option<&str>, state: &str, screen: &Screen) -> 
                 && n.resource_id != "android:id/statusBarBackground"
         })
         .map(|(i, _)| i)
-        .collect();
+        .collect()
+}
+
+/// Whether `get_possible_input` keeps a view from its leaf touches: it was touched as
+/// clickable or checkable, or given text as editable.
+pub(crate) fn droidbot_touch_excluded(n: &Node) -> bool {
+    n.flags.clickable || n.flags.checkable || editable(n)
+}
+
+/// DroidBot's possible inputs of a screen (`DeviceState.get_possible_input`, without
+/// BACK), in its order: touches on clickable views, four scrolls on scrollable views,
+/// touches on checkable views, long touches on long-clickable views, text on editable
+/// views, then touches on every leaf not excluded. (DroidBot means to leave out the
+/// children of clickable views but does not: its `set.union` result is dropped; so do
+/// we.) Keys are DroidBot's event strings for state `state` (see
+/// [`droidbot_state_key`]); two events with one key are one event to the search.
+pub fn droidbot_inputs(activity: Option<&str>, state: &str, screen: &Screen) -> Vec<InputEvent> {
+    let enabled = droidbot_enabled(screen);
     let node = |i: usize| &screen.nodes[i];
     let touch = |i: usize| InputEvent {
         action: Action::Tap {
@@ -187,11 +199,9 @@ pub fn droidbot_inputs(activity: Option<&str>, state: &str, screen: &Screen) -> 
         key: format!("TouchEvent({})", event_view(activity, state, screen, i)),
     };
     let mut out = Vec::new();
-    let mut excluded: BTreeSet<usize> = BTreeSet::new();
     for &i in &enabled {
         if node(i).flags.clickable {
             out.push(touch(i));
-            excluded.insert(i);
         }
     }
     for &i in &enabled {
@@ -218,7 +228,6 @@ pub fn droidbot_inputs(activity: Option<&str>, state: &str, screen: &Screen) -> 
     for &i in &enabled {
         if node(i).flags.checkable {
             out.push(touch(i));
-            excluded.insert(i);
         }
     }
     for &i in &enabled {
@@ -240,11 +249,10 @@ pub fn droidbot_inputs(activity: Option<&str>, state: &str, screen: &Screen) -> 
                 },
                 key: format!("SetTextEvent({})", event_view(activity, state, screen, i)),
             });
-            excluded.insert(i);
         }
     }
     for &i in &enabled {
-        if node(i).children.is_empty() && !excluded.contains(&i) {
+        if node(i).children.is_empty() && !droidbot_touch_excluded(node(i)) {
             out.push(touch(i));
         }
     }

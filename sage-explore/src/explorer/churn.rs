@@ -132,10 +132,6 @@ pub struct ChurnCount {
     pub caused: u64,
     /// Changes the action did not cause.
     pub spontaneous: u64,
-    /// Pairs whose state string (activity included) did not change: events without an
-    /// effect DroidBot could see, self-loops of its UTG.
-    #[serde(default)]
-    pub unchanged: u64,
 }
 
 impl ChurnCount {
@@ -148,7 +144,6 @@ impl ChurnCount {
         self.same_screen += 1;
         let (sa, sb) = (before.state(), after.state());
         if sa == sb {
-            self.unchanged += 1;
             return;
         }
         self.changed += 1;
@@ -181,16 +176,21 @@ impl ChurnCount {
         self.changed += o.changed;
         self.caused += o.caused;
         self.spontaneous += o.spontaneous;
-        self.unchanged += o.unchanged;
+    }
+
+    /// Pairs whose state string (activity included) did not change: events without an
+    /// effect DroidBot could see, self-loops of its UTG.
+    pub fn unchanged(&self) -> u64 {
+        self.same_screen - self.changed
     }
 
     /// Unchanged pairs per pair: the share of events without an effect (0 when there
     /// is no pair).
-    pub fn ineffective(&self) -> f64 {
+    pub fn unchanged_share(&self) -> f64 {
         if self.pairs == 0 {
             0.0
         } else {
-            self.unchanged as f64 / self.pairs as f64
+            self.unchanged() as f64 / self.pairs as f64
         }
     }
 
@@ -469,9 +469,10 @@ mod tests {
         assert_eq!((c.pairs, c.same_screen), (6, 5));
         assert!((c.churn() - 2.0 / 5.0).abs() < 1e-12);
         assert_eq!(
-            c.unchanged, 1,
+            c.unchanged(),
+            1,
             "only the first touch left the state string as it was"
         );
-        assert!((c.ineffective() - 1.0 / 6.0).abs() < 1e-12);
+        assert!((c.unchanged_share() - 1.0 / 6.0).abs() < 1e-12);
     }
 }

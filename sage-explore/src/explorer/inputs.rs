@@ -17,7 +17,9 @@ use std::path::{Path, PathBuf};
 use sage_graph::{Node, Screen};
 use serde::Serialize;
 
-use super::baseline::{droidbot_inputs, droidbot_state_key};
+use super::baseline::{
+    droidbot_enabled, droidbot_inputs, droidbot_state_key, droidbot_touch_excluded,
+};
 use super::candidate::{actionable, editable};
 use crate::error::{ExploreError, ExploreResult};
 
@@ -107,38 +109,24 @@ pub fn screen_inputs(origin: &str, activity: Option<&str>, screen: &Screen) -> S
         }
         false
     };
-    let mut excluded = BTreeSet::new();
-    for (i, n) in nodes.iter().enumerate() {
-        if !actionable(n)
-            || n.resource_id == "android:id/navigationBarBackground"
-            || n.resource_id == "android:id/statusBarBackground"
-        {
-            continue;
-        }
+    for &i in &droidbot_enabled(screen) {
+        let n = &nodes[i];
         if n.flags.clickable {
             s.clickable += 1;
-            excluded.insert(i);
         }
         if n.flags.scrollable {
             s.scroll += 4;
         }
         if n.flags.checkable {
             s.checkable += 1;
-            excluded.insert(i);
         }
         if n.flags.long_clickable {
             s.long_clickable += 1;
         }
         if editable(n) {
             s.editable += 1;
-            excluded.insert(i);
         }
-    }
-    for (i, n) in nodes.iter().enumerate() {
-        let ok = actionable(n)
-            && n.resource_id != "android:id/navigationBarBackground"
-            && n.resource_id != "android:id/statusBarBackground";
-        if ok && n.children.is_empty() && !excluded.contains(&i) {
+        if n.children.is_empty() && !droidbot_touch_excluded(n) {
             s.leaf += 1;
             if in_clickable(i) {
                 s.leaf_in_clickable += 1;
