@@ -1079,8 +1079,7 @@ impl SimDevice {
                 BackRule::Swallow => return,
                 BackRule::HomeTab => {
                     if let Some(l) = launch {
-                        self.stack.clear();
-                        self.enter(l, 0);
+                        self.back_to_home(l);
                         return;
                     }
                 }
@@ -1100,8 +1099,7 @@ impl SimDevice {
         if self.realism.back_quirks && !in_intro {
             if !at_home {
                 if let Some(l) = launch {
-                    self.stack.clear();
-                    self.enter(l, 0);
+                    self.back_to_home(l);
                     return;
                 }
             }
@@ -1114,6 +1112,20 @@ impl SimDevice {
         self.exit_armed = false;
         self.stack.clear();
         self.fg = Foreground::Launcher;
+    }
+
+    /// BACK that lands on the home screen (`launch`): when home is still at the bottom of
+    /// the back stack, the screens above it are dropped and it shows as it was left (its
+    /// scroll, texts and feed items, like any screen BACK returns to); otherwise the task
+    /// is cleared and home is entered anew.
+    fn back_to_home(&mut self, launch: u32) {
+        if self.stack.first().is_some_and(|f| f.screen == launch) {
+            self.stack.truncate(1);
+            self.touch();
+        } else {
+            self.stack.clear();
+            self.enter(launch, 0);
+        }
     }
 
     fn state_truth(&self) -> TruthScreen {

@@ -643,6 +643,54 @@ fn back_quirks_home_tab_double_back_and_swallowing_dialogs() {
     assert_eq!(truth(&plain), "launcher");
 }
 
+/// A `home_tab` screen opened from home: BACK lands on home as it was left (home is the
+/// screen below, kept in the back stack), while from a screen whose stack holds no home
+/// it enters home anew, bound to the clock of that moment.
+#[test]
+fn back_to_the_home_tab_keeps_home_when_it_is_below() {
+    let app = SimApp::from_json(
+        &TINY_APP.replace(
+            r#""title": "Story", "layout": "detail","#,
+            r#""title": "Story", "layout": "detail", "back": "home_tab","#,
+        ),
+        "<tiny>",
+    )
+    .unwrap();
+    assert_eq!(app.screen("detail").unwrap().back, BackRule::HomeTab);
+    let mut dev = SimDevice::new(app, 1).with_realism(Realism::all());
+    dev.restart_app().unwrap();
+    for label in ["Allow", "No thanks"] {
+        if matches!(truth(&dev).as_str(), "system:permission" | "promo") {
+            assert!(tap_label(&mut dev, label));
+        }
+    }
+    assert_eq!(truth(&dev), "home");
+    let home = dev.dump_xml();
+    let s = look(&mut dev);
+    let card = s
+        .nodes
+        .iter()
+        .find(|n| n.resource_id.ends_with(":id/card"))
+        .unwrap();
+    dev.perform(&Action::Tap {
+        target: Target::of(&s, card),
+    })
+    .unwrap();
+    assert_eq!(truth(&dev), "detail");
+    // Three minutes on the detail page: a fresh binding would age every post.
+    idle(&mut dev, 60);
+    dev.key_event(KEYCODE_BACK).unwrap();
+    assert_eq!(truth(&dev), "home");
+    assert_eq!(dev.dump_xml(), home, "home as it was left");
+    // From the profile tab (home is not in the stack) BACK enters home anew.
+    assert!(tap_label(&mut dev, "Profile"));
+    assert!(tap_label(&mut dev, "Deep"));
+    idle(&mut dev, 60);
+    dev.key_event(KEYCODE_BACK).unwrap();
+    assert_eq!(truth(&dev), "home");
+    assert_ne!(dev.dump_xml(), home, "a new binding, minutes later");
+}
+
 #[test]
 fn login_wall_cannot_be_passed_unless_switched_off() {
     for wall in [true, false] {
