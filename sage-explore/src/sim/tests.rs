@@ -691,6 +691,100 @@ fn back_to_the_home_tab_keeps_home_when_it_is_below() {
     assert_ne!(dev.dump_xml(), home, "a new binding, minutes later");
 }
 
+/// The rule "BACK shows the screen below as it was left", on generated apps of every
+/// archetype: on a seeded random walk of taps and BACKs, whenever the screen on top is
+/// a frame that was on top before and something else was on top in between (BACK
+/// returned to it: a pop, a `home_tab` screen landing on home, a dialog or drawer
+/// closed, another app left), it shows the dump it showed when it was last on top. Only
+/// a change of the app's content epoch in between (a refresh elsewhere moves every
+/// counter) exempts a return.
+#[test]
+fn back_shows_the_screen_below_as_it_was_left() {
+    use super::device::Foreground;
+    use std::collections::HashMap;
+    let mut home_tab_total = 0;
+    for a in Archetype::ALL {
+        let mut dev = started_app(generate_as(4, 120, a).unwrap());
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // A frame: (stack depth, screen, bound_at) -> its dump and the content epoch then.
+        let mut last: HashMap<(usize, u32, u64), (String, u32)> = HashMap::new();
+        let top = |dev: &SimDevice| {
+            (dev.fg == Foreground::App && dev.sys.is_none())
+                .then(|| {
+                    dev.stack
+                        .last()
+                        .map(|f| (dev.stack.len(), f.screen, f.bound_at))
+                })
+                .flatten()
+        };
+        let (mut returns, mut home_tab_returns) = (0, 0);
+        for _ in 0..800 {
+            let before = top(&dev);
+            if let Some(k) = before {
+                last.insert(k, (dev.dump_xml(), dev.content_epoch));
+            }
+            let old: Vec<(u32, u64)> = dev.stack.iter().map(|f| (f.screen, f.bound_at)).collect();
+            let was_home_tab = dev
+                .stack
+                .last()
+                .and_then(|f| dev.app.screens.get(f.screen as usize))
+                .is_some_and(|s| s.back == BackRule::HomeTab && dev.stack.len() > 1);
+            let s = look(&mut dev);
+            let c = clickables(&s);
+            let action = if dev.fg != Foreground::App && rng.random_bool(0.5) {
+                Action::Back
+            } else if rng.random_bool(0.35) || c.is_empty() {
+                Action::Back
+            } else {
+                Action::Tap {
+                    target: c[rng.random_range(0..c.len())].clone(),
+                }
+            };
+            let back = matches!(action, Action::Back);
+            let _ = dev.perform(&action);
+            if dev.fg == Foreground::Launcher {
+                dev.restart_app().unwrap();
+                continue;
+            }
+            let Some(k) = top(&dev).filter(|k| Some(*k) != before) else {
+                continue;
+            };
+            // A screen the stack still held at this depth is that frame, not a new one.
+            if old.len() > k.0 && old[k.0 - 1].0 == k.1 {
+                assert_eq!(
+                    k.2,
+                    old[k.0 - 1].1,
+                    "{a}: {action:?} entered {} anew instead of showing it as it was",
+                    dev.app.screens[k.1 as usize].id
+                );
+            }
+            let Some((dump, epoch)) = last.get(&k).cloned() else {
+                continue;
+            };
+            if epoch != dev.content_epoch {
+                continue;
+            }
+            returns += 1;
+            if back && was_home_tab {
+                home_tab_returns += 1;
+            }
+            assert_eq!(
+                dev.dump_xml(),
+                dump,
+                "{a}: screen {} (depth {}) after {action:?}",
+                dev.app.screens[k.1 as usize].id,
+                k.0
+            );
+        }
+        assert!(returns >= 50, "{a}: only {returns} returns checked");
+        home_tab_total += home_tab_returns;
+    }
+    assert!(
+        home_tab_total > 0,
+        "the walks returned from no home_tab screen"
+    );
+}
+
 #[test]
 fn login_wall_cannot_be_passed_unless_switched_off() {
     for wall in [true, false] {
