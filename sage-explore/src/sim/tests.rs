@@ -731,9 +731,8 @@ fn back_shows_the_screen_below_as_it_was_left() {
                 .is_some_and(|s| s.back == BackRule::HomeTab && dev.stack.len() > 1);
             let s = look(&mut dev);
             let c = clickables(&s);
-            let action = if dev.fg != Foreground::App && rng.random_bool(0.5) {
-                Action::Back
-            } else if rng.random_bool(0.35) || c.is_empty() {
+            // Outside the app (an ad left it) BACK returns to it.
+            let action = if dev.fg != Foreground::App || rng.random_bool(0.35) || c.is_empty() {
                 Action::Back
             } else {
                 Action::Tap {
