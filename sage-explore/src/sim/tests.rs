@@ -204,7 +204,12 @@ fn truth(dev: &SimDevice) -> String {
 
 /// A started tiny app past the permission dialog and the promo.
 fn started(realism: Realism) -> SimDevice {
-    let mut dev = SimDevice::new(tiny(), 1).with_realism(realism);
+    started_with(tiny(), realism)
+}
+
+/// `app` (a variant of the tiny one) started past the permission dialog and the promo.
+fn started_with(app: SimApp, realism: Realism) -> SimDevice {
+    let mut dev = SimDevice::new(app, 1).with_realism(realism);
     dev.restart_app().unwrap();
     if truth(&dev) == "system:permission" {
         assert!(tap_label(&mut dev, "Allow"));
@@ -310,6 +315,21 @@ fn feed_titles(dev: &mut SimDevice) -> Vec<String> {
         .collect()
 }
 
+/// Taps the first card of the home feed: its detail page opens.
+fn open_first_card(dev: &mut SimDevice) {
+    let s = look(dev);
+    let card = s
+        .nodes
+        .iter()
+        .find(|n| n.resource_id.ends_with(":id/card"))
+        .unwrap();
+    dev.perform(&Action::Tap {
+        target: Target::of(&s, card),
+    })
+    .unwrap();
+    assert_eq!(truth(dev), "detail");
+}
+
 /// A pull-to-refresh on the feed: a downward swipe on the list.
 fn pull_down(dev: &mut SimDevice) {
     let s = look(dev);
@@ -343,17 +363,7 @@ fn feed_content_changes_by_epoch_only_and_can_be_switched_off() {
         assert!(tap_label(&mut dev, "Home"));
         assert_eq!(dev.dump_xml(), a, "dynamic={dynamic}: a quick re-entry");
         // BACK from a detail page shows the feed as it was.
-        let s = look(&mut dev);
-        let card = s
-            .nodes
-            .iter()
-            .find(|n| n.resource_id.ends_with(":id/card"))
-            .unwrap();
-        dev.perform(&Action::Tap {
-            target: Target::of(&s, card),
-        })
-        .unwrap();
-        assert_eq!(truth(&dev), "detail");
+        open_first_card(&mut dev);
         dev.key_event(KEYCODE_BACK).unwrap();
         assert_eq!(dev.dump_xml(), a, "dynamic={dynamic}: BACK to the feed");
         // Pull-to-refresh prepends new items and keeps the old ones' texts.
@@ -657,26 +667,9 @@ fn back_to_the_home_tab_keeps_home_when_it_is_below() {
     )
     .unwrap();
     assert_eq!(app.screen("detail").unwrap().back, BackRule::HomeTab);
-    let mut dev = SimDevice::new(app, 1).with_realism(Realism::all());
-    dev.restart_app().unwrap();
-    for label in ["Allow", "No thanks"] {
-        if matches!(truth(&dev).as_str(), "system:permission" | "promo") {
-            assert!(tap_label(&mut dev, label));
-        }
-    }
-    assert_eq!(truth(&dev), "home");
+    let mut dev = started_with(app, Realism::all());
     let home = dev.dump_xml();
-    let s = look(&mut dev);
-    let card = s
-        .nodes
-        .iter()
-        .find(|n| n.resource_id.ends_with(":id/card"))
-        .unwrap();
-    dev.perform(&Action::Tap {
-        target: Target::of(&s, card),
-    })
-    .unwrap();
-    assert_eq!(truth(&dev), "detail");
+    open_first_card(&mut dev);
     // Three minutes on the detail page: a fresh binding would age every post.
     idle(&mut dev, 60);
     dev.key_event(KEYCODE_BACK).unwrap();
