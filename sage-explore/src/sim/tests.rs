@@ -777,6 +777,41 @@ fn back_shows_the_screen_below_as_it_was_left() {
     );
 }
 
+/// No spontaneous change, on generated apps of every archetype: wherever a seeded random
+/// walk stops, two minutes of doing nothing leave the dump byte-identical (relative
+/// times, clock stamps and counters are bound when the screen loads, not on every look).
+#[test]
+fn screens_left_alone_do_not_change_on_generated_apps() {
+    for a in Archetype::ALL {
+        let mut dev = started_app(generate_as(6, 120, a).unwrap());
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut looked = 0;
+        for step in 0..300 {
+            let s = look(&mut dev);
+            let c = clickables(&s);
+            let action = if rng.random_bool(0.3) || c.is_empty() {
+                Action::Back
+            } else {
+                Action::Tap {
+                    target: c[rng.random_range(0..c.len())].clone(),
+                }
+            };
+            let _ = dev.perform(&action);
+            if dev.observed_truth().is_none_or(|t| !t.functional) {
+                dev.restart_app().unwrap();
+                continue;
+            }
+            if step % 10 == 0 {
+                let before = dev.dump_xml();
+                idle(&mut dev, 40);
+                assert_eq!(dev.dump_xml(), before, "{a}: {}", dev.current_truth().id);
+                looked += 1;
+            }
+        }
+        assert!(looked >= 15, "{a}: {looked} screens left alone");
+    }
+}
+
 #[test]
 fn login_wall_cannot_be_passed_unless_switched_off() {
     for wall in [true, false] {
