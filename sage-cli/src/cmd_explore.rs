@@ -43,7 +43,8 @@ Apps:
   sim:PATH      a simulated app model (app.json, see `sage sim generate`)
 
 Outputs in --out DIR: graph.json, curve.csv (one row per step), events.jsonl (every \
-action, observation, retry and recovery), checkpoint.json (for --resume) and, with \
+action, observation, retry and recovery; for dfs-greedy and bfs-greedy also DroidBot's \
+state before each step), checkpoint.json (for --resume) and, with \
 --screenshots, screens/. See docs/explorer.md and docs/formats.md.";
 
 const EXAMPLES: &str = "\

@@ -39,7 +39,7 @@ use sage_graph::{Action, Node, Screen, Target};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::{actionable, editable, fnv1a};
-use super::session::{Here, Session};
+use super::session::{Event, Here, Session};
 use crate::device::Device;
 use crate::error::ExploreResult;
 
@@ -401,11 +401,14 @@ impl GreedyExplorer {
         })
     }
 
-    fn state_of(&mut self, s: &Session, activity: Option<&str>) -> Option<String> {
+    /// The current observation's state key, and whether the run meets it for the first
+    /// time (it is added to the UTG then).
+    fn state_of(&mut self, s: &Session, activity: Option<&str>) -> Option<(String, bool)> {
         let screen = s.current_screen()?;
         let key = droidbot_state_key(activity, screen);
         let foreground = s.here().screen().is_some();
-        if !self.memory.utg.contains_key(&key) {
+        let new = !self.memory.utg.contains_key(&key);
+        if new {
             let events = droidbot_inputs(activity, &key, screen);
             self.memory.utg.insert(
                 key.clone(),
@@ -416,7 +419,7 @@ impl GreedyExplorer {
                 },
             );
         }
-        Some(key)
+        Some((key, new))
     }
 
     /// `UTG.add_transition`.
@@ -594,7 +597,7 @@ impl GreedyExplorer {
             return Ok(s.restart(dev, why)?.is_some());
         }
         let activity = s.current_activity().map(str::to_string);
-        let Some(cur) = self.state_of(s, activity.as_deref()) else {
+        let Some((cur, new)) = self.state_of(s, activity.as_deref()) else {
             return Ok(s.restart(dev, "no usable dump")?.is_some());
         };
         // DroidBot's add_transition of the previous event.
@@ -602,6 +605,17 @@ impl GreedyExplorer {
             self.add_transition(&prev, &e, mv, &cur);
         }
         self.memory.missed.remove(&cur);
+        let untried = self.memory.utg.get(&cur).map_or(0, |st| {
+            st.events
+                .iter()
+                .filter(|e| !self.memory.tried.contains(&e.key))
+                .count()
+        });
+        s.log(Event::Droidbot {
+            state: cur.clone(),
+            new,
+            untried,
+        });
         let depth = match s.here() {
             Here::Outside { package } if package.contains("launcher") || package.is_empty() => {
                 Depth::Gone

@@ -359,6 +359,17 @@ pub enum Event {
     },
     /// The policy has nothing left to try.
     Exhausted,
+    /// The state DroidBot's greedy search (`dfs-greedy`, `bfs-greedy`) chose its step in,
+    /// logged before the step: why a run re-explores a screen shows here (a new state
+    /// string for a screen it already knew).
+    Droidbot {
+        /// DroidBot's state key of the observation ([`crate::droidbot_state_key`]).
+        state: String,
+        /// The first time the run met this state.
+        new: bool,
+        /// Possible events of the state not tried yet (BACK not counted).
+        untried: usize,
+    },
 }
 
 /// An [`Event`] with its step and format version, as written to `events.jsonl`.

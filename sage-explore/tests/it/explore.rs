@@ -781,3 +781,50 @@ fn a_simulated_run_stopped_by_a_fatal_error_saves_a_checkpoint_to_resume_from() 
     assert!(r.unique_screens as usize > good.graph.screens.len());
     check_run_folder(d.path());
 }
+
+/// The greedy baselines log DroidBot's state before every step they choose: `new` on the
+/// first meeting of a state only, a state's untried events never grow back, and SAGE
+/// logs none.
+#[test]
+fn greedy_runs_log_droidbot_states() {
+    let a = app(11);
+    for policy in [Policy::DfsGreedy, Policy::BfsGreedy, Policy::Sage] {
+        let mut s = SimRunSettings::new(policy, 3, 200);
+        s.faults = FaultConfig::none();
+        let (ex, report) =
+            explore_sim(Arc::clone(&a), &s, None, None, &json!(null), &mut |_| {}).unwrap();
+        let mut seen = std::collections::HashMap::new();
+        let mut logged = 0u64;
+        for rec in &ex.session().state.events {
+            let Event::Droidbot {
+                state,
+                new,
+                untried,
+            } = &rec.event
+            else {
+                continue;
+            };
+            logged += 1;
+            match seen.insert(state.clone(), *untried) {
+                None => assert!(*new, "{policy:?}: first meeting of {state} not new"),
+                Some(before) => {
+                    assert!(!*new, "{policy:?}: {state} new twice");
+                    assert!(
+                        *untried <= before,
+                        "{policy:?}: {state} {before} -> {untried}"
+                    );
+                }
+            }
+        }
+        if policy == Policy::Sage {
+            assert_eq!(logged, 0);
+        } else {
+            assert!(
+                logged * 10 >= report.steps * 9,
+                "{policy:?}: {logged} of {}",
+                report.steps
+            );
+            assert!(seen.len() >= 5, "{policy:?}: {} states", seen.len());
+        }
+    }
+}
