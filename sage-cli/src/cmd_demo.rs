@@ -53,7 +53,7 @@ pub struct DemoArgs {
 /// Subcommands of `sage demo`.
 #[derive(Debug, clap::Subcommand)]
 pub enum DemoCommand {
-    /// The whole demo pipeline, with small budgets, over many generated apps.
+    #[command(about = "The whole demo pipeline, with small budgets, over many generated apps")]
     Sweep(SweepArgs),
 }
 

@@ -36,19 +36,19 @@ pub struct GraphArgs {
 
 #[derive(Debug, Subcommand)]
 enum GraphCommand {
-    /// Group uiautomator / Appium XML dumps into distinct screens (XML-only rule).
+    #[command(about = "Group uiautomator / Appium XML dumps into distinct screens (XML-only rule)")]
     Dedup(DedupArgs),
-    /// Import a DroidBot output folder (utg.js, states/, events/) into graph.json.
+    #[command(about = "Import a DroidBot output folder (utg.js, states/, events/) into graph.json")]
     ImportDroidbot(ImportArgs),
     /// Print the size of a graph: screens, transitions, activities, components.
     Stats(StatsArgs),
     /// Export a graph as a DroidBot folder, Graphviz DOT or a self-contained HTML page.
     Export(ExportArgs),
-    /// Build a benchmark corpus of dumps from real ones (variants and recaptures).
+    #[command(about = "Build a benchmark corpus of dumps from real ones (variants and recaptures)")]
     Corpus(CorpusArgs),
-    /// Measure the dedup index: insert latency at a given size and peak memory.
+    #[command(about = "Measure the dedup index: insert latency at a given size and peak memory")]
     BenchIndex(BenchIndexArgs),
-    /// Compare two screenshots as the visual judges do: distances and verdicts.
+    #[command(about = "Compare two screenshots as the visual judges do: distances and verdicts")]
     Judge(JudgeArgs),
 }
 

@@ -40,11 +40,13 @@ pub struct PriorsArgs {
 
 #[derive(Debug, Subcommand)]
 enum PriorsCommand {
-    /// Enumerate paths to functional endpoints of GRAPH and write them as priors.
+    #[command(about = "Enumerate paths to functional endpoints of GRAPH and write them as priors")]
     Build(BuildArgs),
-    /// Print the top-k priors for a goal, with BM25 scores.
+    #[command(about = "Print the top-k priors for a goal, with BM25 scores")]
     Retrieve(RetrieveArgs),
-    /// Measure how often a rephrased goal retrieves its own prior first, on generated apps.
+    #[command(
+        about = "Measure how often a rephrased goal retrieves its own prior first, on generated apps"
+    )]
     Measure(MeasureArgs),
 }
 

@@ -51,15 +51,17 @@ pub struct SimArgs {
 
 #[derive(Debug, clap::Subcommand)]
 enum SimCommand {
-    /// Generate an app of realistic size and shape, deterministically from a seed.
+    #[command(about = "Generate an app of realistic size and shape, deterministically from a seed")]
     Generate(GenerateArgs),
-    /// Make version 2 of an app (renamed controls, moved entry points, added and
-    /// removed steps, detours, re-obfuscated resource-ids) and log what changed.
+    #[command(
+        about = "Make version 2 of an app (renamed controls, moved entry points, added and removed steps, detours, re-obfuscated resource-ids) and log what changed"
+    )]
     Drift(DriftArgs),
     /// Print the size and shape of an app as JSON.
     Info(InfoArgs),
-    /// Drive an app with a random monkey and print throughput, coverage, faults and
-    /// peak memory.
+    #[command(
+        about = "Drive an app with a random monkey and print throughput, coverage, faults and peak memory"
+    )]
     Run(RunArgs),
     /// Serve a simulated app as an Android device over the ADB protocol.
     ServeAdb(crate::adb::serve::ServeAdbArgs),

@@ -39,23 +39,23 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the whole pipeline on built-in simulated apps (no phone, no model).
+    #[command(about = "Run the whole pipeline on built-in simulated apps (no phone, no model)")]
     Demo(cmd_demo::DemoArgs),
-    /// Parse, deduplicate, import, inspect and export UI transition graphs.
+    #[command(about = "Parse, deduplicate, import, inspect and export UI transition graphs")]
     Graph(cmd_graph::GraphArgs),
-    /// Explore an app (simulated or on a device) into a UI transition graph.
+    #[command(about = "Explore an app (simulated or on a device) into a UI transition graph")]
     Explore(Box<cmd_explore::ExploreArgs>),
-    /// Generate, drift and serve simulated apps.
+    #[command(about = "Generate, drift and serve simulated apps")]
     Sim(cmd_sim::SimArgs),
-    /// Build (goal, trajectory) priors from a graph and retrieve them by goal.
+    #[command(about = "Build (goal, trajectory) priors from a graph and retrieve them by goal")]
     Priors(cmd_priors::PriorsArgs),
-    /// Apply the six drift operators T0-T5 to priors.
+    #[command(about = "Apply the six drift operators T0-T5 to priors")]
     Perturb(cmd_perturb::PerturbArgs),
     /// Build step-level training and test datasets.
     Dataset(cmd_dataset::DatasetArgs),
-    /// Run reference or model agents and score them offline and online.
+    #[command(about = "Run reference or model agents and score them offline and online")]
     Eval(cmd_eval::EvalArgs),
-    /// Train the learned agent on datasets and compare the training regimes.
+    #[command(about = "Train the learned agent on datasets and compare the training regimes")]
     Learn(cmd_learn::LearnArgs),
 }
 
@@ -73,4 +73,56 @@ fn main() -> ExitCode {
         Command::Learn(a) => cmd_learn::run(a),
     };
     util::finish(result)
+}
+
+#[cfg(test)]
+mod help_tests {
+    use clap::CommandFactory;
+
+    /// Every command whose arguments carry a long help (`long_about`) shows it under
+    /// `--help`: a doc comment on the enum variant would replace it with its one line.
+    #[test]
+    fn long_help_reaches_every_command_that_has_one() {
+        let root = super::Cli::command();
+        let with_long_help = [
+            "demo",
+            "demo sweep",
+            "graph",
+            "graph dedup",
+            "graph import-droidbot",
+            "graph corpus",
+            "graph bench-index",
+            "graph judge",
+            "explore",
+            "explore precision",
+            "sim",
+            "sim generate",
+            "sim drift",
+            "sim run",
+            "priors",
+            "priors build",
+            "priors retrieve",
+            "priors measure",
+            "perturb",
+            "dataset build",
+            "dataset import-aitz",
+            "dataset import-androidcontrol",
+            "eval",
+            "learn",
+        ];
+        for path in with_long_help {
+            let mut c = &root;
+            for name in path.split(' ') {
+                c = c
+                    .find_subcommand(name)
+                    .unwrap_or_else(|| panic!("no command `sage {path}`"));
+            }
+            let long = c.get_long_about().map(ToString::to_string);
+            let short = c.get_about().map(ToString::to_string);
+            assert!(
+                long.is_some() && long != short,
+                "`sage {path} --help` shows only its one-line about"
+            );
+        }
+    }
 }
