@@ -11,12 +11,12 @@ use crate::util::{Outcome, print_json};
 #[command(
     long_about = "Runs the whole SAGE pipeline on built-in simulated apps, with no phone and no model:\n\
 \n\
-  1. generates an app (v1) and a drifted new version of it (v2);\n\
-  2. explores both with SAGE and the baselines (dfs-greedy, bfs-greedy, random);\n\
-  3. builds (goal, trajectory) priors from SAGE's graph of v1 and perturbs them with T0-T5;\n\
-  4. exports step-level datasets in the LLaMA-Factory ShareGPT and ms-swift formats;\n\
-  5. runs the reference agents (no-prior, blind-follow, gated, oracle) and scores them\n\
-     offline (per prior condition, with paired bootstrap intervals) and online on v2.\n\
+\x20 1. generates an app (v1) and a drifted new version of it (v2);\n\
+\x20 2. explores both with SAGE and the baselines (dfs-greedy, bfs-greedy, random);\n\
+\x20 3. builds (goal, trajectory) priors from SAGE's graph of v1 and perturbs them with T0-T5;\n\
+\x20 4. exports step-level datasets in the LLaMA-Factory ShareGPT and ms-swift formats;\n\
+\x20 5. runs the reference agents (no-prior, blind-follow, gated, oracle) and scores them\n\
+\x20    offline (per prior condition, with paired bootstrap intervals) and online on v2.\n\
 \n\
 It writes everything under --out and ends with DIR/report.md and SVG plots. The same seed\n\
 gives the same files. `sage demo sweep` runs it, with small budgets, over many apps.",
