@@ -697,7 +697,10 @@ fn back_shows_the_screen_below_as_it_was_left() {
     use std::collections::HashMap;
     let mut home_tab_total = 0;
     for a in Archetype::ALL {
-        let mut dev = started_app(generate_as(4, 120, a).unwrap());
+        // Every realism feature on: promo overlays, ads that leave the app, crashes.
+        let mut dev =
+            SimDevice::new(generate_as(4, 120, a).unwrap(), 4).with_realism(Realism::all());
+        dev.restart_app().unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         // A frame: (stack depth, screen, bound_at) -> its dump and the content epoch then.
         let mut last: HashMap<(usize, u32, u64), (String, u32)> = HashMap::new();
