@@ -450,19 +450,23 @@ impl GreedyExplorer {
         }
     }
 
+    /// Possible events of state `key` not tried yet (BACK not counted; 0 for a state
+    /// not in the UTG).
+    fn untried(&self, key: &str) -> usize {
+        self.memory.utg.get(key).map_or(0, |st| {
+            st.events
+                .iter()
+                .filter(|e| !self.memory.tried.contains(&e.key))
+                .count()
+        })
+    }
+
     /// `UTG.is_state_explored`: every possible event tried (BACK not counted).
     fn explored(&mut self, key: &str) -> bool {
         if self.memory.explored_states.contains(key) {
             return true;
         }
-        let Some(st) = self.memory.utg.get(key) else {
-            return true;
-        };
-        if st
-            .events
-            .iter()
-            .any(|e| !self.memory.tried.contains(&e.key))
-        {
+        if self.untried(key) > 0 {
             return false;
         }
         self.memory.explored_states.insert(key.to_string());
@@ -605,16 +609,10 @@ impl GreedyExplorer {
             self.add_transition(&prev, &e, mv, &cur);
         }
         self.memory.missed.remove(&cur);
-        let untried = self.memory.utg.get(&cur).map_or(0, |st| {
-            st.events
-                .iter()
-                .filter(|e| !self.memory.tried.contains(&e.key))
-                .count()
-        });
         s.log(Event::Droidbot {
             state: cur.clone(),
             new,
-            untried,
+            untried: self.untried(&cur),
         });
         let depth = match s.here() {
             Here::Outside { package } if package.contains("launcher") || package.is_empty() => {

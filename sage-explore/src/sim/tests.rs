@@ -713,7 +713,7 @@ fn back_shows_the_screen_below_as_it_was_left() {
                 })
                 .flatten()
         };
-        let (mut returns, mut home_tab_returns) = (0, 0);
+        let mut returns = 0;
         for _ in 0..800 {
             let before = top(&dev);
             if let Some(k) = before {
@@ -753,18 +753,18 @@ fn back_shows_the_screen_below_as_it_was_left() {
                     dev.app.screens[k.1 as usize].id
                 );
             }
-            let Some((dump, epoch)) = last.get(&k).cloned() else {
+            let Some((dump, epoch)) = last.get(&k) else {
                 continue;
             };
-            if epoch != dev.content_epoch {
+            if *epoch != dev.content_epoch {
                 continue;
             }
             returns += 1;
             if back && was_home_tab {
-                home_tab_returns += 1;
+                home_tab_total += 1;
             }
             assert_eq!(
-                dev.dump_xml(),
+                &dev.dump_xml(),
                 dump,
                 "{a}: screen {} (depth {}) after {action:?}",
                 dev.app.screens[k.1 as usize].id,
@@ -772,7 +772,6 @@ fn back_shows_the_screen_below_as_it_was_left() {
             );
         }
         assert!(returns >= 50, "{a}: only {returns} returns checked");
-        home_tab_total += home_tab_returns;
     }
     assert!(
         home_tab_total > 0,
