@@ -330,15 +330,20 @@ fn open_first_card(dev: &mut SimDevice) {
     assert_eq!(truth(dev), "detail");
 }
 
-/// A pull-to-refresh on the feed: a downward swipe on the list.
-fn pull_down(dev: &mut SimDevice) {
-    let s = look(dev);
-    let list = s
+/// Where the home feed's list is on screen.
+fn feed_bounds(dev: &mut SimDevice) -> sage_graph::Bounds {
+    look(dev)
         .nodes
         .iter()
         .find(|n| n.resource_id.ends_with(":id/feed"))
-        .expect("a feed");
-    let (x, top) = (list.bounds.center().x, list.bounds.top);
+        .expect("a feed")
+        .bounds
+}
+
+/// A pull-to-refresh on the feed: a downward swipe on the list.
+fn pull_down(dev: &mut SimDevice) {
+    let b = feed_bounds(dev);
+    let (x, top) = (b.center().x, b.top);
     dev.swipe(x, top + 100, x, top + 700).unwrap();
 }
 
@@ -441,13 +446,8 @@ fn relative_times_are_bound_when_the_screen_loads_at_minute_granularity() {
 fn a_tap_on_the_selected_tab_scrolls_to_the_top_and_changes_nothing_else() {
     let mut dev = started(Realism::all());
     let top = dev.dump_xml();
-    let s = look(&mut dev);
-    let list = s
-        .nodes
-        .iter()
-        .find(|n| n.resource_id.ends_with(":id/feed"))
-        .unwrap();
-    let (x, b) = (list.bounds.center().x, list.bounds);
+    let b = feed_bounds(&mut dev);
+    let x = b.center().x;
     dev.swipe(x, b.bottom - 100, x, b.top + 100).unwrap();
     assert_ne!(dev.dump_xml(), top, "scrolled");
     assert!(tap_label(&mut dev, "Home"));
@@ -1602,13 +1602,7 @@ fn webview_pages_have_web_content_without_resource_ids() {
 #[test]
 fn a_swipe_within_the_touch_slop_taps_and_a_longer_one_scrolls() {
     let mut dev = started(Realism::all());
-    let s = look(&mut dev);
-    let list = s
-        .nodes
-        .iter()
-        .find(|n| n.resource_id.ends_with(":id/feed"))
-        .expect("a feed");
-    let c = list.bounds.center();
+    let c = feed_bounds(&mut dev).center();
     dev.swipe(c.x, c.y, c.x + 10, c.y - 10).unwrap();
     assert_ne!(truth(&dev), "home", "the card under the centre opened");
     dev.perform(&Action::Back).unwrap();
