@@ -88,6 +88,11 @@ enum ExploreCommand {
     /// string was the same (no effect DroidBot could see); compare prints the
     /// simulator's.
     Churn(ChurnArgs),
+    /// How far DroidBot runs got: per output folder, its events, the app's states,
+    /// screens as DroidBot tells them apart without texts and activities, after
+    /// 50/100/200/300/600 events and at the end.
+    #[command(long_about = REACH_LONG_ABOUT)]
+    Reach(ReachArgs),
     /// What DroidBot's `get_possible_input` yields per screen and per list item, on
     /// DroidBot runs (states/), uiautomator dumps and `sage explore` run folders
     /// (graph.json): to hold simulated screens against real ones.
@@ -194,6 +199,100 @@ struct CompareArgs {
     /// step, per policy) as an SVG plot to FILE.
     #[arg(long, value_name = "FILE")]
     svg: Option<PathBuf>,
+}
+
+const REACH_LONG_ABOUT: &str =
+    "How far DroidBot runs got, read from their output folders, to hold a real run \
+against the simulated baselines event for event.
+
+Per folder: the input events (event_*.json in file-name order; empty files, which DroidBot \
+leaves for events it could not log, are not counted), the run's seconds and the app's \
+activities (from utg.js), and, over the start and stop states of the events that belong to \
+the app: distinct state strings, distinct content-free state strings (DroidBot's \
+structure_str: the activity and the set of class + resource-id, no texts) and distinct \
+activities, after each --at count of events and at the end. There is no truth model behind a \
+real run: the content-free strings are how DroidBot tells screens apart without texts, and \
+they over-count screens (a dialog over a screen, a list scrolled to other view types), so a \
+run's structures bound its screens from above. `sage explore compare` prints the same count \
+for the simulated runs.
+
+What a state is comes from utg.js (its nodes) or from states/state_*.json \
+(state_str_content_free, foreground_activity); a folder with only a subset of its states \
+saved counts the events whose states are missing as `unknown`. The app is utg.js's \
+app_package, else --package, else the package with the most states.";
+
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Examples:\n  sage explore reach ../shared/fixtures/droidbot/habitica ../shared/fixtures/droidbot/wikipedia/Wikipedia/droidbot\n  sage explore reach --at 100,600,1000 --json path/to/droidbot-output"
+)]
+struct ReachArgs {
+    /// DroidBot output folders (each with events/ and utg.js or states/).
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+    /// Event counts to report the reach at.
+    #[arg(long, value_delimiter = ',', default_values_t = sage_explore::REACH_MARKS, value_name = "N,...")]
+    at: Vec<u64>,
+    /// The app's package, for folders without utg.js.
+    #[arg(long, value_name = "PACKAGE")]
+    package: Option<String>,
+    /// Print the counts as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn reach(a: &ReachArgs) -> anyhow::Result<Outcome> {
+    let mut rows = Vec::new();
+    for d in &a.dirs {
+        let r = sage_explore::droidbot_run_reach(d, &a.at, a.package.as_deref())
+            .with_context(|| format!("reading the DroidBot run {}", d.display()))?;
+        rows.push((d.display().to_string(), r));
+    }
+    if a.json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|(d, r)| json!({"dir": d, "reach": r}))
+            .collect();
+        print_json(&json!({ "at": a.at, "runs": v }))?;
+        return Ok(Outcome::Ok);
+    }
+    let mut at = a.at.clone();
+    at.sort_unstable();
+    at.dedup();
+    let heads: Vec<String> = at.iter().map(|m| format!("@{m}")).collect();
+    println!(
+        "| run | app | events | unknown | seconds | states | structures | activities | {} |",
+        heads.join(" | ")
+    );
+    println!("|{}", "---|".repeat(8 + at.len()));
+    for (d, r) in &rows {
+        let cells: Vec<String> = at
+            .iter()
+            .map(|m| {
+                r.curve.iter().find(|p| p.events == *m).map_or_else(
+                    || "-".to_string(),
+                    |p| format!("{} ({})", p.structures, p.activities),
+                )
+            })
+            .collect();
+        let acts = match r.total_activities {
+            Some(t) => format!("{} of {t}", r.activities),
+            None => r.activities.to_string(),
+        };
+        println!(
+            "| {d} | {} | {} | {} | {} | {} | {} | {acts} | {} |",
+            r.package,
+            r.events,
+            r.unknown_states,
+            r.seconds
+                .map_or_else(|| "-".to_string(), |s| format!("{s:.0}")),
+            r.states,
+            r.structures,
+            cells.join(" | ")
+        );
+    }
+    println!();
+    println!("@N: structures (activities) after the first N events; - : the run has fewer events.");
+    Ok(Outcome::Ok)
 }
 
 #[derive(Debug, clap::Args)]
@@ -473,6 +572,7 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<Outcome> {
         Some(ExploreCommand::Compare(c)) => compare(&c),
         Some(ExploreCommand::Faults(f)) => faults(&f),
         Some(ExploreCommand::Churn(a)) => churn(&a),
+        Some(ExploreCommand::Reach(a)) => reach(&a),
         Some(ExploreCommand::Inputs(a)) => inputs(&a),
         Some(ExploreCommand::Precision(p)) => crate::cmd_precision::run(&p),
         None => explore(&args.run),
@@ -956,6 +1056,9 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                 "share_of_oracle": oracle.map(|o| if o > 0.0 { truth / o } else { 0.0 }),
                 "mean_dedup_precision": mean(&rs, &|r| r.dedup.precision),
                 "mean_dedup_recall": mean(&rs, &|r| r.dedup.recall),
+                "mean_droidbot_structures": mean(&rs, &|r| r.droidbot_structures as f64),
+                "min_droidbot_structures": rs.iter().map(|r| r.droidbot_structures).min().unwrap_or(0),
+                "mean_activities": mean(&rs, &|r| r.activities as f64),
                 "churn": churn,
                 "spontaneous_churn": churn.churn(),
                 "unchanged_events": churn.unchanged(),
@@ -999,6 +1102,8 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                     "unexpected_backs": r.unexpected_backs,
                     "all_edges_executed": r.all_edges_executed,
                     "churn": r.churn,
+                    "droidbot_structures": r.droidbot_structures,
+                    "activities": r.activities,
                     "steps_by_purpose": r.steps_by_purpose,
                     "seconds": cell.seconds,
                 })
@@ -1072,6 +1177,22 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
             f("unchanged_share") * 100.0,
             row["unchanged_events"],
             ch["pairs"],
+        );
+    }
+    println!();
+    println!(
+        "Screens as DroidBot tells them apart without texts (content-free state strings of the app's observations; `sage explore reach` counts the same on DroidBot's own runs):"
+    );
+    println!();
+    println!("| policy | structures mean | min | activities mean |");
+    println!("|---|---|---|---|");
+    for row in &summary {
+        println!(
+            "| {} | {:.1} | {} | {:.1} |",
+            row["policy"].as_str().unwrap_or(""),
+            row["mean_droidbot_structures"].as_f64().unwrap_or(0.0),
+            row["min_droidbot_structures"],
+            row["mean_activities"].as_f64().unwrap_or(0.0),
         );
     }
     println!();

@@ -80,6 +80,14 @@ impl ChurnView {
         self.nodes.iter().map(|n| n.structure.as_str()).collect()
     }
 
+    /// DroidBot's content-free state string before its md5: the activity and the
+    /// sorted set of class + resource-id (`device_state.py`
+    /// `__get_content_free_state_str`).
+    pub fn structure_str(&self) -> String {
+        let set: Vec<&str> = self.structure().into_iter().collect();
+        format!("{}{{{}}}", self.activity, set.join(","))
+    }
+
     /// Whether view `i` is `root` or below it.
     fn under(&self, mut i: usize, root: usize) -> bool {
         for _ in 0..=self.nodes.len() {
@@ -341,6 +349,10 @@ pub struct ChurnRecorder {
     pending: Option<ChurnAction>,
     /// The counts so far.
     pub count: ChurnCount,
+    /// The content-free state strings (DroidBot's `structure_str`, unhashed) of the
+    /// app's observations so far: the screens DroidBot could tell apart without texts,
+    /// as `sage explore reach` counts them on DroidBot's own runs.
+    pub structures: BTreeSet<String>,
 }
 
 /// A [`crate::Device`] wrapper that feeds a [`ChurnRecorder`].
@@ -363,6 +375,9 @@ impl<D: crate::Device + ?Sized> crate::Device for ChurnTap<'_, D> {
         let o = self.inner.observe()?;
         if let Ok(screen) = Screen::parse(&o.xml, "<observation>") {
             let view = ChurnView::of_screen(o.activity.as_deref(), &screen);
+            if o.package.as_deref() == Some(self.inner.app_package()) {
+                self.rec.structures.insert(view.structure_str());
+            }
             if let (Some((_, last)), Some(a)) = (&self.rec.last, self.rec.pending.take()) {
                 self.rec.count.add(last, a, &view);
             }
@@ -439,6 +454,67 @@ mod tests {
                 mk(texts[2], Some(0)),
             ],
         }
+    }
+
+    /// Hands out canned observations, one per `observe`.
+    struct Canned(Vec<(&'static str, &'static str)>);
+
+    impl crate::Device for Canned {
+        fn app_package(&self) -> &str {
+            "com.app"
+        }
+        fn screen_size(&self) -> (u32, u32) {
+            (1080, 1920)
+        }
+        fn observe(&mut self) -> Result<crate::Observation, crate::DeviceError> {
+            let (package, text) = self.0.remove(0);
+            let xml = format!(
+                r#"<hierarchy rotation="0"><node index="0" text="" resource-id="{package}:id/root" class="android.widget.FrameLayout" package="{package}" content-desc="" checkable="false" checked="false" clickable="false" enabled="true" focusable="false" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,0][1080,1920]"><node index="0" text="{text}" resource-id="{package}:id/{id}" class="android.widget.TextView" package="{package}" content-desc="" checkable="false" checked="false" clickable="true" enabled="true" focusable="true" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,0][1080,200]" /></node></hierarchy>"#,
+                id = if text.starts_with("Settings") {
+                    "title"
+                } else {
+                    "counter"
+                },
+            );
+            Ok(crate::Observation {
+                xml,
+                screenshot: None,
+                package: Some(package.into()),
+                activity: Some(".Main".into()),
+            })
+        }
+        fn perform(&mut self, _: &sage_graph::Action) -> Result<(), crate::DeviceError> {
+            Ok(())
+        }
+        fn restart_app(&mut self) -> Result<(), crate::DeviceError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_recorder_counts_the_apps_content_free_state_strings() {
+        let mut dev = Canned(vec![
+            ("com.app", "3 likes"),
+            ("com.app", "4 likes"),
+            ("com.launcher", "Settings"),
+            ("com.app", "Settings of the app"),
+            ("com.app", "5 likes"),
+        ]);
+        let mut rec = ChurnRecorder::default();
+        let mut tap = ChurnTap {
+            inner: &mut dev,
+            rec: &mut rec,
+        };
+        for _ in 0..5 {
+            crate::Device::observe(&mut tap).unwrap();
+        }
+        assert_eq!(
+            rec.structures.len(),
+            2,
+            "a counter changes the state string, not the structure; the launcher is not the app: {:?}",
+            rec.structures
+        );
+        assert!(rec.structures.iter().all(|s| s.starts_with(".Main{")));
     }
 
     #[test]

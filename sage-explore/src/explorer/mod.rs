@@ -14,6 +14,7 @@ mod inputs;
 mod metrics;
 mod oracle;
 mod output;
+mod reach;
 mod region;
 mod sage;
 mod session;
@@ -40,6 +41,7 @@ pub use inputs::{
 pub use metrics::{DedupQuality, FalseMerge, TruthLog, TruthTap, dedup_quality, false_merges};
 pub use oracle::OracleExplorer;
 pub use output::{curve_csv, events_jsonl, files, load_run, save_run};
+pub use reach::{DroidBotReach, REACH_MARKS, ReachPoint, droidbot_run_reach};
 pub use region::{HeuristicAnnotator, RegionAnnotator, RegionMap};
 pub use sage::{Budgets, Frontier, SageExplorer, SageState};
 pub use session::{

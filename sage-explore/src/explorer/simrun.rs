@@ -159,6 +159,11 @@ pub struct SimRunReport {
     /// Churn of the run's observations (see [`ChurnCount`]).
     #[serde(default)]
     pub churn: ChurnCount,
+    /// Distinct DroidBot content-free state strings of the app's observations (the
+    /// screens DroidBot tells apart without texts; after a resume, those of the resumed
+    /// part): what `sage explore reach` counts on DroidBot's own runs.
+    #[serde(default)]
+    pub droidbot_structures: u64,
     /// Every step by what it was for and what it gave (the step accounting).
     #[serde(default)]
     pub steps_by_purpose: StepsByPurpose,
@@ -482,6 +487,7 @@ pub fn explore_sim_with(
         marks: extra.marks.clone(),
         exhausted: ex.is_exhausted(),
         churn: churn.count,
+        droidbot_structures: churn.structures.len() as u64,
         steps_by_purpose: stats.steps_by_purpose,
     };
     Ok((ex, report))
