@@ -460,7 +460,7 @@ mod tests {
     struct Canned(Vec<(&'static str, &'static str)>);
 
     impl crate::Device for Canned {
-        fn app_package(&self) -> &str {
+        fn app_package(&self) -> &'static str {
             "com.app"
         }
         fn screen_size(&self) -> (u32, u32) {
