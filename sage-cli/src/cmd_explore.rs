@@ -931,6 +931,25 @@ fn mean_curve(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
         .collect()
 }
 
+/// Mean DroidBot content-free state strings of `rs` at each of `marks`.
+fn mean_structures(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
+    marks
+        .iter()
+        .map(|m| {
+            let sum: u64 = rs
+                .iter()
+                .map(|r| {
+                    r.marks
+                        .iter()
+                        .find(|x| x.step == *m)
+                        .map_or(r.droidbot_structures, |x| x.droidbot_structures)
+                })
+                .sum();
+            (*m, sum as f64 / rs.len().max(1) as f64)
+        })
+        .collect()
+}
+
 /// Mean steps per purpose of `rs`, in [`StepPurpose::ALL`] order.
 fn mean_purposes(rs: &[&SimRunReport]) -> Vec<(StepPurpose, f64)> {
     let mut total = StepsByPurpose::default();
@@ -1059,6 +1078,7 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                 "mean_droidbot_structures": mean(&rs, &|r| r.droidbot_structures as f64),
                 "min_droidbot_structures": rs.iter().map(|r| r.droidbot_structures).min().unwrap_or(0),
                 "mean_activities": mean(&rs, &|r| r.activities as f64),
+                "droidbot_structures_curve": mean_structures(&rs, &marks).iter().map(|(m, t)| json!({"step": m, "mean_droidbot_structures": t})).collect::<Vec<_>>(),
                 "churn": churn,
                 "spontaneous_churn": churn.churn(),
                 "unchanged_events": churn.unchanged(),
@@ -1094,7 +1114,8 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                     "truth_screens_total": r.truth_screens_total,
                     "at": marks.iter().map(|m| {
                         let (t, u) = mark(r, *m);
-                        json!({"step": m, "truth_screens_visited": t, "unique_screens": u})
+                        let d = r.marks.iter().find(|x| x.step == *m).map_or(r.droidbot_structures, |x| x.droidbot_structures);
+                        json!({"step": m, "truth_screens_visited": t, "unique_screens": u, "droidbot_structures": d})
                     }).collect::<Vec<_>>(),
                     "dedup_precision": r.dedup.precision,
                     "dedup_recall": r.dedup.recall,
@@ -1184,13 +1205,22 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
         "Screens as DroidBot tells them apart without texts (content-free state strings of the app's observations; `sage explore reach` counts the same on DroidBot's own runs):"
     );
     println!();
-    println!("| policy | structures mean | min | activities mean |");
-    println!("|---|---|---|---|");
-    for row in &summary {
+    let shead: Vec<String> = marks.iter().map(|m| format!("@{m}")).collect();
+    println!(
+        "| policy | {} | min@{} | activities mean |",
+        shead.join(" | "),
+        c.steps
+    );
+    println!("|---|{}", "---|".repeat(marks.len() + 2));
+    for (v, row) in variants.iter().zip(&summary) {
+        let pts: Vec<String> = mean_structures(&of(*v), &marks)
+            .iter()
+            .map(|(_, t)| format!("{t:.1}"))
+            .collect();
         println!(
-            "| {} | {:.1} | {} | {:.1} |",
+            "| {} | {} | {} | {:.1} |",
             row["policy"].as_str().unwrap_or(""),
-            row["mean_droidbot_structures"].as_f64().unwrap_or(0.0),
+            pts.join(" | "),
             row["min_droidbot_structures"],
             row["mean_activities"].as_f64().unwrap_or(0.0),
         );

@@ -349,10 +349,11 @@ pub struct ChurnRecorder {
     pending: Option<ChurnAction>,
     /// The counts so far.
     pub count: ChurnCount,
-    /// The content-free state strings (DroidBot's `structure_str`, unhashed) of the
-    /// app's observations so far: the screens DroidBot could tell apart without texts,
-    /// as `sage explore reach` counts them on DroidBot's own runs.
-    pub structures: BTreeSet<String>,
+    /// The content-free state strings (DroidBot's `structure_str`, as FNV-1a hashes of
+    /// [`ChurnView::structure_str`]) of the app's observations so far: the screens
+    /// DroidBot could tell apart without texts, as `sage explore reach` counts them on
+    /// DroidBot's own runs.
+    pub structures: BTreeSet<u64>,
 }
 
 /// A [`crate::Device`] wrapper that feeds a [`ChurnRecorder`].
@@ -376,7 +377,9 @@ impl<D: crate::Device + ?Sized> crate::Device for ChurnTap<'_, D> {
         if let Ok(screen) = Screen::parse(&o.xml, "<observation>") {
             let view = ChurnView::of_screen(o.activity.as_deref(), &screen);
             if o.package.as_deref() == Some(self.inner.app_package()) {
-                self.rec.structures.insert(view.structure_str());
+                self.rec
+                    .structures
+                    .insert(super::candidate::fnv1a(&view.structure_str()));
             }
             if let (Some((_, last)), Some(a)) = (&self.rec.last, self.rec.pending.take()) {
                 self.rec.count.add(last, a, &view);
@@ -514,7 +517,6 @@ mod tests {
             "a counter changes the state string, not the structure; the launcher is not the app: {:?}",
             rec.structures
         );
-        assert!(rec.structures.iter().all(|s| s.starts_with(".Main{")));
     }
 
     #[test]

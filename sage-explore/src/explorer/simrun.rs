@@ -114,6 +114,10 @@ pub struct Mark {
     pub truth_visited: u64,
     /// Screens in the graph by then.
     pub unique_screens: u64,
+    /// Distinct DroidBot content-free state strings of the app's observations by then
+    /// (see [`SimRunReport::droidbot_structures`]).
+    #[serde(default)]
+    pub droidbot_structures: u64,
 }
 
 /// How many false merges a [`SimRunReport`] keeps.
@@ -160,8 +164,8 @@ pub struct SimRunReport {
     #[serde(default)]
     pub churn: ChurnCount,
     /// Distinct DroidBot content-free state strings of the app's observations (the
-    /// screens DroidBot tells apart without texts; after a resume, those of the resumed
-    /// part): what `sage explore reach` counts on DroidBot's own runs.
+    /// screens DroidBot tells apart without texts; a resumed run goes on counting from its
+    /// checkpoint): what `sage explore reach` counts on DroidBot's own runs.
     #[serde(default)]
     pub droidbot_structures: u64,
     /// Every step by what it was for and what it gave (the step accounting).
@@ -176,6 +180,10 @@ struct SimExtra {
     truth: TruthLog,
     faults_before: u64,
     marks: Vec<Mark>,
+    /// The content-free state strings met so far (hashes), so that a resumed run goes on
+    /// counting them.
+    #[serde(default)]
+    droidbot_structures: std::collections::BTreeSet<u64>,
 }
 
 impl SimRunSettings {
@@ -399,12 +407,15 @@ pub fn explore_sim_with(
         .checkpoint_every
         .filter(|n| *n > 0)
         .map(|n| (ex.session().steps() / n + 1) * n);
-    let snapshot = |extra: &SimExtra, dev: &SimDevice| -> serde_json::Value {
-        let mut e = extra.clone();
-        e.faults_before += dev.fault_counters().total();
-        serde_json::json!({ "sim": e, "cli": cli })
-    };
+    let snapshot =
+        |extra: &SimExtra, dev: &SimDevice, churn: &ChurnRecorder| -> serde_json::Value {
+            let mut e = extra.clone();
+            e.droidbot_structures.clone_from(&churn.structures);
+            e.faults_before += dev.fault_counters().total();
+            serde_json::json!({ "sim": e, "cli": cli })
+        };
     let mut churn = ChurnRecorder::default();
+    churn.structures = std::mem::take(&mut extra.droidbot_structures);
     loop {
         let step = {
             let mut tap = TruthTap {
@@ -423,7 +434,7 @@ pub fn explore_sim_with(
                 // A fatal error (the device is gone, never dumps): keep what the run found
                 // with a checkpoint to resume from, as ADB runs do, and fail.
                 return Err(match out {
-                    Some(dir) => stopped(dir, &ex, snapshot(&extra, &dev), e),
+                    Some(dir) => stopped(dir, &ex, snapshot(&extra, &dev, &churn), e),
                     None => e,
                 });
             }
@@ -435,13 +446,14 @@ pub fn explore_sim_with(
                     step: *m,
                     truth_visited: extra.truth.visited() as u64,
                     unique_screens: ex.session().graph.screen_count() as u64,
+                    droidbot_structures: churn.structures.len() as u64,
                 });
             }
         }
         progress(&ex);
         if let (Some(dir), Some(at)) = (out, next_checkpoint) {
             if steps >= at && more {
-                save_run(dir, &ex, snapshot(&extra, &dev))?;
+                save_run(dir, &ex, snapshot(&extra, &dev, &churn))?;
                 let n = settings.checkpoint_every.unwrap_or(1).max(1);
                 next_checkpoint = Some((steps / n + 1) * n);
             }
@@ -457,12 +469,13 @@ pub fn explore_sim_with(
                 step: *m,
                 truth_visited: extra.truth.visited() as u64,
                 unique_screens: ex.session().graph.screen_count() as u64,
+                droidbot_structures: churn.structures.len() as u64,
             });
         }
     }
     extra.marks.sort_by_key(|m| m.step);
     if let Some(dir) = out {
-        save_run(dir, &ex, snapshot(&extra, &dev))?;
+        save_run(dir, &ex, snapshot(&extra, &dev, &churn))?;
     }
     let s = ex.session();
     let stats = &s.state.stats;

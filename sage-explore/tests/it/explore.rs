@@ -378,6 +378,12 @@ fn resume_continues_to_the_new_total() {
     assert_eq!(second.steps, 300);
     assert!(second.unique_screens >= first.unique_screens);
     assert!(second.truth_screens_visited >= first.truth_screens_visited);
+    assert!(
+        first.droidbot_structures > 1 && second.droidbot_structures >= first.droidbot_structures,
+        "the content-free state strings are counted on from the checkpoint: {} then {}",
+        first.droidbot_structures,
+        second.droidbot_structures
+    );
     let cp2 = check_run_folder(d.path());
     // Nothing checkpointed was lost: the old screens are the first screens of the new graph.
     for (i, n) in cp.graph.screens.iter().enumerate() {
