@@ -1114,8 +1114,8 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                     "truth_screens_total": r.truth_screens_total,
                     "at": marks.iter().map(|m| {
                         let (t, u) = mark(r, *m);
-                        let d = r.marks.iter().find(|x| x.step == *m).map_or(r.droidbot_structures, |x| x.droidbot_structures);
-                        json!({"step": m, "truth_screens_visited": t, "unique_screens": u, "droidbot_structures": d})
+                        let structures = r.marks.iter().find(|x| x.step == *m).map_or(r.droidbot_structures, |x| x.droidbot_structures);
+                        json!({"step": m, "truth_screens_visited": t, "unique_screens": u, "droidbot_structures": structures})
                     }).collect::<Vec<_>>(),
                     "dedup_precision": r.dedup.precision,
                     "dedup_recall": r.dedup.recall,
