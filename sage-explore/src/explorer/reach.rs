@@ -151,6 +151,18 @@ pub fn droidbot_run_reach(
     marks: &[u64],
     package: Option<&str>,
 ) -> ExploreResult<DroidBotReach> {
+    if !dir.is_dir() {
+        return Err(bad(
+            dir,
+            "not a folder (a DroidBot output folder holds events/ and utg.js or states/)".into(),
+        ));
+    }
+    if !dir.join("events").is_dir() {
+        return Err(bad(
+            dir,
+            "no events/ folder (DroidBot writes one event_*.json per input event there)".into(),
+        ));
+    }
     let mut states: HashMap<String, StateInfo> = HashMap::new();
     let mut reach = DroidBotReach::default();
     let utg_path = dir.join("utg.js");
@@ -393,6 +405,14 @@ mod tests {
     #[test]
     fn bad_folders_and_records_are_named() {
         let dir = tempfile::tempdir().unwrap();
+        let e = droidbot_run_reach(&dir.path().join("absent"), &[], None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("absent: not a folder"), "{e}");
+        let e = droidbot_run_reach(dir.path(), &[], None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no events/ folder"), "{e}");
         write(dir.path(), "events/event_1.json", &event("a", "b"));
         let e = droidbot_run_reach(dir.path(), &[], None)
             .unwrap_err()
