@@ -285,20 +285,7 @@ fn droidbot_state(path: &Path) -> ExploreResult<(String, ChurnView)> {
 /// # Errors
 /// [`ExploreError::Io`] or [`ExploreError::App`] naming the file that cannot be read.
 pub fn droidbot_run_churn(dir: &Path) -> ExploreResult<ChurnCount> {
-    let list = |sub: &str| -> ExploreResult<Vec<std::path::PathBuf>> {
-        let d = dir.join(sub);
-        let rd = std::fs::read_dir(&d).map_err(|source| ExploreError::Io {
-            path: d.clone(),
-            source,
-        })?;
-        let mut v: Vec<_> = rd
-            .filter_map(Result::ok)
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "json"))
-            .collect();
-        v.sort();
-        Ok(v)
-    };
+    let list = |sub: &str| super::reach::json_files(&dir.join(sub));
     let mut states = BTreeMap::new();
     for p in list("states")? {
         let (k, view) = droidbot_state(&p)?;

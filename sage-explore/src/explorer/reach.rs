@@ -104,7 +104,8 @@ fn bad(path: &Path, message: String) -> ExploreError {
     }
 }
 
-fn json_files(dir: &Path) -> ExploreResult<Vec<PathBuf>> {
+/// The `*.json` files of `dir`, sorted by name (DroidBot's names sort in time order).
+pub(super) fn json_files(dir: &Path) -> ExploreResult<Vec<PathBuf>> {
     let rd = std::fs::read_dir(dir).map_err(|source| ExploreError::Io {
         path: dir.to_path_buf(),
         source,
@@ -116,6 +117,19 @@ fn json_files(dir: &Path) -> ExploreResult<Vec<PathBuf>> {
         .collect();
     v.sort();
     Ok(v)
+}
+
+fn parse(path: &Path, text: &str) -> ExploreResult<serde_json::Value> {
+    serde_json::from_str(text).map_err(|e| {
+        bad(
+            path,
+            format!(
+                "line {}, column {}: invalid JSON: {e}",
+                e.line(),
+                e.column()
+            ),
+        )
+    })
 }
 
 /// `utg.js`: `var utg = { ... }` (a JavaScript assignment of one JSON object).
@@ -201,16 +215,7 @@ pub fn droidbot_run_reach(
     let states_dir = dir.join("states");
     if states_dir.is_dir() {
         for p in json_files(&states_dir)? {
-            let v: serde_json::Value = serde_json::from_str(&read(&p)?).map_err(|e| {
-                bad(
-                    &p,
-                    format!(
-                        "line {}, column {}: invalid JSON: {e}",
-                        e.line(),
-                        e.column()
-                    ),
-                )
-            })?;
+            let v = parse(&p, &read(&p)?)?;
             let get = |k: &str| {
                 field(&v, k).ok_or_else(|| bad(&p, format!("field `{k}`: missing or not a string")))
             };
@@ -260,16 +265,7 @@ pub fn droidbot_run_reach(
         if text.trim().is_empty() {
             continue;
         }
-        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
-            bad(
-                &p,
-                format!(
-                    "line {}, column {}: invalid JSON: {e}",
-                    e.line(),
-                    e.column()
-                ),
-            )
-        })?;
+        let v = parse(&p, &text)?;
         reach.events += 1;
         let mut known = true;
         for k in ["start_state", "stop_state"] {
