@@ -219,7 +219,9 @@ for the simulated runs.
 What a state is comes from utg.js (its nodes) or from states/state_*.json \
 (state_str_content_free, foreground_activity); a folder with only a subset of its states \
 saved counts the events whose states are missing as `unknown`. The app is utg.js's \
-app_package, else --package, else the package with the most states.";
+app_package, else --package, else the package with the most states. A folder that holds \
+several runs (DroidBot starts each with a kill_app event) is counted as one, with a warning \
+that names the events where the runs start.";
 
 #[derive(Debug, clap::Args)]
 #[command(
@@ -245,6 +247,15 @@ fn reach(a: &ReachArgs) -> anyhow::Result<Outcome> {
     for d in &a.dirs {
         let r = sage_explore::droidbot_run_reach(d, &a.at, a.package.as_deref())
             .with_context(|| format!("reading the DroidBot run {}", d.display()))?;
+        if r.run_starts.len() > 1 {
+            let at: Vec<String> = r.run_starts.iter().map(u64::to_string).collect();
+            eprintln!(
+                "sage: warning: {} holds {} DroidBot runs (kill_app, the first event of a run, at events {}): the counts run on across them",
+                d.display(),
+                r.run_starts.len(),
+                at.join(", ")
+            );
+        }
         rows.push((d.display().to_string(), r));
     }
     if a.json {

@@ -68,6 +68,12 @@ pub struct DroidBotReach {
     pub activities: u64,
     /// The reach after each requested number of events the run has.
     pub curve: Vec<ReachPoint>,
+    /// The events (1-based) that start a run: DroidBot's first event of a run is a
+    /// `kill_app` (`input_policy.py` `InputPolicy.start`), and its policies send none
+    /// after it. More than one means the folder holds several runs, which the counts run
+    /// on across.
+    #[serde(default)]
+    pub run_starts: Vec<u64>,
 }
 
 fn field<'a>(v: &'a serde_json::Value, k: &str) -> Option<&'a str> {
@@ -267,6 +273,12 @@ pub fn droidbot_run_reach(
         }
         let v = parse(&p, &text)?;
         reach.events += 1;
+        if v.get("event")
+            .and_then(|e| field(e, "event_type"))
+            .is_some_and(|t| t == "kill_app")
+        {
+            reach.run_starts.push(reach.events);
+        }
         let mut known = true;
         for k in ["start_state", "stop_state"] {
             match field(&v, k).and_then(|s| states.get(s).map(|i| (s, i))) {
@@ -336,11 +348,11 @@ mod tests {
             .iter()
             .enumerate()
         {
-            write(
-                dir,
-                &format!("events/event_2020-01-01_00000{i}.json"),
-                &event(from, to),
-            );
+            let mut e = event(from, to);
+            if i == 3 {
+                e = e.replace("touch", "kill_app");
+            }
+            write(dir, &format!("events/event_2020-01-01_00000{i}.json"), &e);
         }
         write(dir, "events/event_2020-01-01_000009.json", "");
     }
@@ -356,6 +368,11 @@ mod tests {
         assert_eq!((r.states, r.structures, r.activities), (3, 2, 2));
         assert_eq!(r.seconds, Some(12.5));
         assert_eq!(r.total_activities, Some(9));
+        assert_eq!(
+            r.run_starts,
+            vec![4],
+            "a second run starts with its kill_app"
+        );
         let p = |events, structures, activities| ReachPoint {
             events,
             structures,
