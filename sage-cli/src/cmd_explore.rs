@@ -232,7 +232,7 @@ struct ReachArgs {
     #[arg(required = true, value_name = "DIR")]
     dirs: Vec<PathBuf>,
     /// Event counts to report the reach at.
-    #[arg(long, value_delimiter = ',', default_values_t = sage_explore::REACH_MARKS, value_name = "N,...")]
+    #[arg(long, value_delimiter = ',', default_values_t = sage_explore::REACH_MARKS, value_name = "N,...", value_parser = clap::value_parser!(u64).range(1..))]
     at: Vec<u64>,
     /// The app's package, for folders without utg.js.
     #[arg(long, value_name = "PACKAGE")]
