@@ -244,6 +244,9 @@ pub struct SimDevice {
     promo_shown: HashSet<u32>,
     /// Switches and checkboxes that are on: (screen, section, control).
     pub(crate) toggles: HashSet<(u32, u16, u16)>,
+    /// Taps on counter steppers ([`Effect::Step`]) by (screen, content argument, section,
+    /// control).
+    pub(crate) stepped: HashMap<(u32, u32, u16, u16), i64>,
     exit_armed: bool,
     /// Simulated time in seconds since the device started.
     pub(crate) clock: u64,
@@ -303,6 +306,7 @@ impl SimDevice {
             permission_answered: false,
             promo_shown: HashSet::new(),
             toggles: HashSet::new(),
+            stepped: HashMap::new(),
             exit_armed: false,
             clock: 0,
             step_seconds,
@@ -832,7 +836,11 @@ impl SimDevice {
             }
             Effect::Back => self.back(false),
             // Toggle, Login and Leave are handled by `on_hit`, which knows the control.
-            Effect::None | Effect::Toggle | Effect::Login { .. } | Effect::Leave { .. } => {}
+            Effect::None
+            | Effect::Toggle
+            | Effect::Step { .. }
+            | Effect::Login { .. }
+            | Effect::Leave { .. } => {}
         }
     }
 
@@ -909,6 +917,7 @@ impl SimDevice {
                     return;
                 };
                 let screen_idx = frame.screen;
+                let arg = frame.arg;
                 let app = Arc::clone(&self.app);
                 let Some(screen) = app.screens.get(screen_idx as usize) else {
                     return;
@@ -923,6 +932,11 @@ impl SimDevice {
                     return;
                 }
                 match &c.on_tap {
+                    Effect::Step { .. } => {
+                        let key = (screen_idx, arg, section, control);
+                        *self.stepped.entry(key).or_default() += 1;
+                        self.touch();
+                    }
                     Effect::Toggle => {
                         let key = (screen_idx, section, control);
                         if !self.toggles.remove(&key) {

@@ -377,6 +377,10 @@ pub struct Control {
     pub on_tap: Effect,
 }
 
+fn step_by() -> i64 {
+    1
+}
+
 /// What tapping a control does.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(tag = "do", rename_all = "snake_case")]
@@ -396,6 +400,22 @@ pub enum Effect {
     },
     /// Same as the BACK key (Cancel, OK, up arrow).
     Back,
+    /// Step a counter shown in the control's text: the text reads `"{text} {value}{suffix}"`
+    /// (the value alone when `text` is empty), the value starts at `from` and every tap
+    /// adds `by` (a quantity's "+", a habit's "−", a text-size button). Kept per control
+    /// and per content argument (each item of a list has its own count) for the app
+    /// process and beyond, as toggles are.
+    Step {
+        /// Added by every tap (negative to count down).
+        #[serde(default = "step_by")]
+        by: i64,
+        /// The value before the first tap.
+        #[serde(default)]
+        from: i64,
+        /// Written after the value (`%`).
+        #[serde(default)]
+        suffix: String,
+    },
     /// Flip a switch or checkbox (persists for the app process and beyond).
     Toggle,
     /// A sign-in submit: opens `screen` only when login walls are off; with login

@@ -1183,13 +1183,14 @@ impl SimDevice {
                     .is_some_and(|below| below.id == t)
             });
         let on = self.toggled(screen, si, control);
+        let text = self.control_text(c, screen, section, control);
         match c.class {
             ControlClass::Button => {
                 b.push(
                     Some(parent),
                     "android.widget.Button",
                     rid,
-                    c.text.clone(),
+                    text.clone(),
                     c.desc.clone(),
                     bounds,
                     flags_clickable(),
@@ -1203,7 +1204,7 @@ impl SimDevice {
                     rid,
                     String::new(),
                     if c.desc.is_empty() {
-                        c.text.clone()
+                        text.clone()
                     } else {
                         c.desc.clone()
                     },
@@ -1217,7 +1218,7 @@ impl SimDevice {
                     Some(parent),
                     "android.widget.TextView",
                     rid,
-                    c.text.clone(),
+                    text.clone(),
                     c.desc.clone(),
                     bounds,
                     flags_clickable(),
@@ -1232,7 +1233,7 @@ impl SimDevice {
                     Some(parent),
                     "android.widget.CheckBox",
                     rid,
-                    c.text.clone(),
+                    text.clone(),
                     c.desc.clone(),
                     bounds,
                     f,
@@ -1247,7 +1248,7 @@ impl SimDevice {
                     "android.widget.LinearLayout",
                     rid,
                     String::new(),
-                    c.text.clone(),
+                    text.clone(),
                     bounds,
                     f,
                     hit,
@@ -1263,7 +1264,7 @@ impl SimDevice {
                         Some(parent),
                         "android.widget.CheckedTextView",
                         rid,
-                        c.text.clone(),
+                        text.clone(),
                         c.desc.clone(),
                         bounds,
                         f,
@@ -1309,7 +1310,7 @@ impl SimDevice {
                     texts,
                     "android.widget.TextView",
                     "android:id/title",
-                    c.text.clone(),
+                    text.clone(),
                     Bounds::new(bounds.left + 120, t + 20, bounds.right - 220, t + 85),
                 );
                 if !c.desc.is_empty() {
@@ -1345,6 +1346,42 @@ impl SimDevice {
                     );
                 }
             }
+        }
+    }
+
+    /// A control's text; a counter stepper's ([`Effect::Step`]) shows its value, as
+    /// stepped for the item the screen shows.
+    fn control_text(
+        &self,
+        c: &super::model::Control,
+        screen: &SimScreen,
+        section: u16,
+        control: u16,
+    ) -> String {
+        let super::model::Effect::Step { by, from, suffix } = &c.on_tap else {
+            return c.text.clone();
+        };
+        let idx = self
+            .index
+            .get(screen.id.as_str())
+            .copied()
+            .unwrap_or(u32::MAX);
+        let arg = self
+            .stack
+            .iter()
+            .rev()
+            .find(|f| f.screen == idx)
+            .map_or(0, |f| f.arg);
+        let taps = self
+            .stepped
+            .get(&(idx, arg, section, control))
+            .copied()
+            .unwrap_or(0);
+        let value = from.saturating_add(by.saturating_mul(taps));
+        if c.text.is_empty() {
+            format!("{value}{suffix}")
+        } else {
+            format!("{} {value}{suffix}", c.text)
         }
     }
 

@@ -914,6 +914,67 @@ fn toggles_persist_and_show_in_the_dump() {
     assert!(dev.dump_xml().contains("checked=\"true\""));
 }
 
+/// The tiny app with a counter stepper on the detail page ("Servings 2", +1 a tap).
+fn with_stepper() -> SimApp {
+    let json = TINY_APP.replace(
+        r#"{"type": "text", "id": "detail_title", "content": "item"}]},"#,
+        r#"{"type": "text", "id": "detail_title", "content": "item"},
+       {"type": "rows", "controls": [{"id": "btn_more", "class": "button", "text": "Servings", "on_tap": {"do": "step", "from": 2}}]}]},"#,
+    );
+    assert_ne!(json, TINY_APP, "the detail page was found");
+    SimApp::from_json(&json, "<tiny+stepper>").unwrap()
+}
+
+/// Texts of the dump that start with `prefix`.
+fn texts_starting(dev: &mut SimDevice, prefix: &str) -> Vec<String> {
+    look(dev)
+        .nodes
+        .iter()
+        .filter(|n| n.text.starts_with(prefix))
+        .map(|n| n.text.clone())
+        .collect()
+}
+
+#[test]
+fn a_stepper_counts_its_taps_per_item_and_keeps_them() {
+    let mut dev = started_with(with_stepper(), Realism::all());
+    let titles = texts_with_id(&mut dev, ":id/item_title");
+    assert!(tap_label(&mut dev, &titles[0]));
+    assert_eq!(truth(&dev), "detail");
+    assert_eq!(texts_starting(&mut dev, "Servings"), ["Servings 2"]);
+    assert!(tap_label(&mut dev, "Servings 2"));
+    assert!(tap_label(&mut dev, "Servings 3"));
+    assert_eq!(
+        texts_starting(&mut dev, "Servings"),
+        ["Servings 4"],
+        "every tap adds `by` (1)"
+    );
+    assert_eq!(truth(&dev), "detail", "the screen stays");
+    // Another item has its own count.
+    dev.back().unwrap();
+    assert!(tap_label(&mut dev, &titles[1]));
+    assert_eq!(texts_starting(&mut dev, "Servings"), ["Servings 2"]);
+    // The first item keeps its count across a cold start (its card has moved down:
+    // new items came on top).
+    dev.stop_app().unwrap();
+    dev.restart_app().unwrap();
+    if truth(&dev) == "promo" {
+        assert!(tap_label(&mut dev, "No thanks"));
+    }
+    assert!(tap_label(&mut dev, &titles[0]));
+    assert_eq!(texts_starting(&mut dev, "Servings"), ["Servings 4"]);
+}
+
+/// Texts of the nodes whose resource-id ends with `suffix`.
+fn texts_with_id(dev: &mut SimDevice, suffix: &str) -> Vec<String> {
+    look(dev)
+        .nodes
+        .iter()
+        .filter(|n| n.resource_id.ends_with(suffix))
+        .map(|n| n.text.clone())
+        .collect()
+}
+
 #[test]
 fn raw_coordinate_interface_matches_actions() {
     let mut dev = started(Realism::all());
