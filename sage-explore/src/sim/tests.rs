@@ -925,20 +925,25 @@ fn with_stepper() -> SimApp {
     SimApp::from_json(&json, "<tiny+stepper>").unwrap()
 }
 
-/// Texts of the dump that start with `prefix`.
-fn texts_starting(dev: &mut SimDevice, prefix: &str) -> Vec<String> {
+/// Texts of the dump's nodes that `keep` accepts.
+fn texts_where(dev: &mut SimDevice, keep: impl Fn(&sage_graph::Node) -> bool) -> Vec<String> {
     look(dev)
         .nodes
         .iter()
-        .filter(|n| n.text.starts_with(prefix))
+        .filter(|n| keep(n))
         .map(|n| n.text.clone())
         .collect()
+}
+
+/// Texts of the dump that start with `prefix`.
+fn texts_starting(dev: &mut SimDevice, prefix: &str) -> Vec<String> {
+    texts_where(dev, |n| n.text.starts_with(prefix))
 }
 
 #[test]
 fn a_stepper_counts_its_taps_per_item_and_keeps_them() {
     let mut dev = started_with(with_stepper(), Realism::all());
-    let titles = texts_with_id(&mut dev, ":id/item_title");
+    let titles = texts_where(&mut dev, |n| n.resource_id.ends_with(":id/item_title"));
     assert!(tap_label(&mut dev, &titles[0]));
     assert_eq!(truth(&dev), "detail");
     assert_eq!(texts_starting(&mut dev, "Servings"), ["Servings 2"]);
@@ -963,16 +968,6 @@ fn a_stepper_counts_its_taps_per_item_and_keeps_them() {
     }
     assert!(tap_label(&mut dev, &titles[0]));
     assert_eq!(texts_starting(&mut dev, "Servings"), ["Servings 4"]);
-}
-
-/// Texts of the nodes whose resource-id ends with `suffix`.
-fn texts_with_id(dev: &mut SimDevice, suffix: &str) -> Vec<String> {
-    look(dev)
-        .nodes
-        .iter()
-        .filter(|n| n.resource_id.ends_with(suffix))
-        .map(|n| n.text.clone())
-        .collect()
 }
 
 #[test]
