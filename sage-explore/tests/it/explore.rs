@@ -834,3 +834,38 @@ fn greedy_runs_log_droidbot_states() {
         }
     }
 }
+
+/// The simulated apps hold DroidBot back no more than real apps do: counted as DroidBot
+/// tells screens apart without texts (content-free state strings), the greedy baselines
+/// meet after 50 steps at least what DroidBot's real runs of the fixtures met after 50
+/// events (docs/explorer.md, "How far real DroidBot runs get").
+#[test]
+fn simulated_greedy_runs_reach_what_real_droidbot_runs_reach() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/droidbot");
+    if !root.is_dir() {
+        eprintln!("skipped: {} is absent", root.display());
+        return;
+    }
+    let real: Vec<u64> = ["habitica", "wikipedia/Wikipedia/droidbot"]
+        .iter()
+        .map(|d| {
+            let r = sage_explore::droidbot_run_reach(&root.join(d), &[50], None).unwrap();
+            assert_eq!(r.curve.len(), 1, "{d} has 50 events");
+            r.curve[0].structures
+        })
+        .collect();
+    let most = *real.iter().max().unwrap();
+    assert!(most >= 2, "{real:?}");
+    for n in 1..=6 {
+        let a =
+            Arc::new(sage_explore::generate_as(n, 400, sage_explore::Archetype::mixed(n)).unwrap());
+        for policy in [Policy::DfsGreedy, Policy::BfsGreedy] {
+            let r = run(&a, policy, 50, FaultConfig::none(), None);
+            assert!(
+                r.droidbot_structures >= most,
+                "app {n}, {policy:?}: {} content-free strings after 50 steps, the real runs {real:?}",
+                r.droidbot_structures
+            );
+        }
+    }
+}
