@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 use sage_explore::{
-    Archetype, ArchetypeChoice, Budgets, Device, FaultConfig, FaultKind, Policy, SimApp,
+    Archetype, ArchetypeChoice, Budgets, Device, FaultConfig, FaultKind, Mark, Policy, SimApp,
     SimRunReport, SimRunSettings, StepPurpose, StepsByPurpose, explore_sim, load_run,
     recorded_settings,
 };
@@ -220,8 +220,8 @@ What a state is comes from utg.js (its nodes) or from states/state_*.json \
 (state_str_content_free, foreground_activity); a folder with only a subset of its states \
 saved counts the events whose states are missing as `unknown`. The app is utg.js's \
 app_package, else --package, else the package with the most states. A folder that holds \
-several runs (DroidBot starts each with a kill_app event) is counted as one, with a warning \
-that names the events where the runs start.";
+several runs is counted as one, with a warning that names its kill_app events (DroidBot \
+starts every run with one; its memory-guided policy also sends one to restart the app).";
 
 #[derive(Debug, clap::Args)]
 #[command(
@@ -250,7 +250,7 @@ fn reach(a: &ReachArgs) -> anyhow::Result<Outcome> {
         if r.run_starts.len() > 1 {
             let at: Vec<String> = r.run_starts.iter().map(u64::to_string).collect();
             eprintln!(
-                "sage: warning: {} holds {} DroidBot runs (kill_app, the first event of a run, at events {}): the counts run on across them",
+                "sage: warning: {} has {} kill_app events (at events {}): DroidBot starts every run with one (its memory-guided policy also sends one to restart the app), so the folder likely holds several runs, and the counts run on across them",
                 d.display(),
                 r.run_starts.len(),
                 at.join(", ")
@@ -918,12 +918,17 @@ fn run_cell(
     })
 }
 
-fn mark(r: &SimRunReport, step: u64) -> (u64, u64) {
+/// The run's coverage at `step` (its final figures when it ended before).
+fn mark(r: &SimRunReport, step: u64) -> Mark {
     r.marks
         .iter()
         .find(|m| m.step == step)
-        .map_or((r.truth_screens_visited, r.unique_screens), |m| {
-            (m.truth_visited, m.unique_screens)
+        .copied()
+        .unwrap_or(Mark {
+            step,
+            truth_visited: r.truth_screens_visited,
+            unique_screens: r.unique_screens,
+            droidbot_structures: r.droidbot_structures,
         })
 }
 
@@ -936,7 +941,7 @@ fn mean_curve(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
     marks
         .iter()
         .map(|m| {
-            let sum: u64 = rs.iter().map(|r| mark(r, *m).0).sum();
+            let sum: u64 = rs.iter().map(|r| mark(r, *m).truth_visited).sum();
             (*m, sum as f64 / rs.len().max(1) as f64)
         })
         .collect()
@@ -947,15 +952,7 @@ fn mean_structures(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
     marks
         .iter()
         .map(|m| {
-            let sum: u64 = rs
-                .iter()
-                .map(|r| {
-                    r.marks
-                        .iter()
-                        .find(|x| x.step == *m)
-                        .map_or(r.droidbot_structures, |x| x.droidbot_structures)
-                })
-                .sum();
+            let sum: u64 = rs.iter().map(|r| mark(r, *m).droidbot_structures).sum();
             (*m, sum as f64 / rs.len().max(1) as f64)
         })
         .collect()
@@ -1124,9 +1121,8 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
                     "policy": cell.variant.map_or_else(|| r.policy.name().to_string(), Variant::name),
                     "truth_screens_total": r.truth_screens_total,
                     "at": marks.iter().map(|m| {
-                        let (t, u) = mark(r, *m);
-                        let structures = r.marks.iter().find(|x| x.step == *m).map_or(r.droidbot_structures, |x| x.droidbot_structures);
-                        json!({"step": m, "truth_screens_visited": t, "unique_screens": u, "droidbot_structures": structures})
+                        let k = mark(r, *m);
+                        json!({"step": m, "truth_screens_visited": k.truth_visited, "unique_screens": k.unique_screens, "droidbot_structures": k.droidbot_structures})
                     }).collect::<Vec<_>>(),
                     "dedup_precision": r.dedup.precision,
                     "dedup_recall": r.dedup.recall,
@@ -1163,8 +1159,14 @@ fn compare(c: &CompareArgs) -> anyhow::Result<Outcome> {
     println!("|{}", "---|".repeat(8 + 2 * marks.len()));
     for cell in &cells {
         let r = &cell.report;
-        let t: Vec<String> = marks.iter().map(|m| mark(r, *m).0.to_string()).collect();
-        let u: Vec<String> = marks.iter().map(|m| mark(r, *m).1.to_string()).collect();
+        let t: Vec<String> = marks
+            .iter()
+            .map(|m| mark(r, *m).truth_visited.to_string())
+            .collect();
+        let u: Vec<String> = marks
+            .iter()
+            .map(|m| mark(r, *m).unique_screens.to_string())
+            .collect();
         println!(
             "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {} | {:.2} |",
             cell.app,

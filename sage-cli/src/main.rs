@@ -95,6 +95,7 @@ mod help_tests {
             "graph judge",
             "explore",
             "explore precision",
+            "explore reach",
             "sim",
             "sim generate",
             "sim drift",

@@ -31,7 +31,15 @@ pub struct Candidate {
 /// FNV-1a 64: a tiny hash that is identical across runs, machines and builds (state
 /// keys and shapes are stored in checkpoints).
 pub(crate) fn fnv1a(s: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    fnv1a_more(FNV1A_START, s)
+}
+
+/// The FNV-1a 64 offset basis: [`fnv1a_more`] from it over parts is [`fnv1a`] of their
+/// concatenation.
+pub(crate) const FNV1A_START: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a 64 of `s` continued from the hash `h` of what came before.
+pub(crate) fn fnv1a_more(mut h: u64, s: &str) -> u64 {
     for b in s.as_bytes() {
         h ^= u64::from(*b);
         h = h.wrapping_mul(0x0100_0000_01b3);

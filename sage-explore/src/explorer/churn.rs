@@ -80,12 +80,20 @@ impl ChurnView {
         self.nodes.iter().map(|n| n.structure.as_str()).collect()
     }
 
-    /// DroidBot's content-free state string before its md5: the activity and the
-    /// sorted set of class + resource-id (`device_state.py`
-    /// `__get_content_free_state_str`).
-    pub fn structure_str(&self) -> String {
-        let set: Vec<&str> = self.structure().into_iter().collect();
-        format!("{}{{{}}}", self.activity, set.join(","))
+    /// DroidBot's content-free state string (`device_state.py`
+    /// `__get_content_free_state_str`: the activity and the sorted set of class +
+    /// resource-id, `ACTIVITY{S1,S2,...}`), hashed with FNV-1a instead of md5, without
+    /// writing the string out.
+    pub fn structure_key(&self) -> u64 {
+        use super::candidate::{FNV1A_START, fnv1a_more};
+        let mut h = fnv1a_more(fnv1a_more(FNV1A_START, &self.activity), "{");
+        for (k, s) in self.structure().into_iter().enumerate() {
+            if k > 0 {
+                h = fnv1a_more(h, ",");
+            }
+            h = fnv1a_more(h, s);
+        }
+        fnv1a_more(h, "}")
     }
 
     /// Whether view `i` is `root` or below it.
@@ -336,8 +344,8 @@ pub struct ChurnRecorder {
     pending: Option<ChurnAction>,
     /// The counts so far.
     pub count: ChurnCount,
-    /// The content-free state strings (DroidBot's `structure_str`, as FNV-1a hashes of
-    /// [`ChurnView::structure_str`]) of the app's observations so far: the screens
+    /// The content-free state strings (DroidBot's `structure_str`, as
+    /// [`ChurnView::structure_key`]) of the app's observations so far: the screens
     /// DroidBot could tell apart without texts, as `sage explore reach` counts them on
     /// DroidBot's own runs.
     pub structures: BTreeSet<u64>,
@@ -364,9 +372,7 @@ impl<D: crate::Device + ?Sized> crate::Device for ChurnTap<'_, D> {
         if let Ok(screen) = Screen::parse(&o.xml, "<observation>") {
             let view = ChurnView::of_screen(o.activity.as_deref(), &screen);
             if o.package.as_deref() == Some(self.inner.app_package()) {
-                self.rec
-                    .structures
-                    .insert(super::candidate::fnv1a(&view.structure_str()));
+                self.rec.structures.insert(view.structure_key());
             }
             if let (Some((_, last)), Some(a)) = (&self.rec.last, self.rec.pending.take()) {
                 self.rec.count.add(last, a, &view);
@@ -479,6 +485,22 @@ mod tests {
         fn restart_app(&mut self) -> Result<(), crate::DeviceError> {
             Ok(())
         }
+    }
+
+    #[test]
+    fn the_structure_key_hashes_droidbots_content_free_string() {
+        let v = view(&["a", "b", "c"]);
+        let mut other = v.clone();
+        other.nodes[0].structure = "[class]Root[resource_id]r".into();
+        assert_eq!(
+            v.structure_key(),
+            super::super::candidate::fnv1a("A{[class]T[resource_id]x}"),
+            "one structure however many views share it"
+        );
+        assert_eq!(
+            other.structure_key(),
+            super::super::candidate::fnv1a("A{[class]Root[resource_id]r,[class]T[resource_id]x}")
+        );
     }
 
     #[test]

@@ -68,10 +68,11 @@ pub struct DroidBotReach {
     pub activities: u64,
     /// The reach after each requested number of events the run has.
     pub curve: Vec<ReachPoint>,
-    /// The events (1-based) that start a run: DroidBot's first event of a run is a
-    /// `kill_app` (`input_policy.py` `InputPolicy.start`), and its policies send none
-    /// after it. More than one means the folder holds several runs, which the counts run
-    /// on across.
+    /// The events (1-based) that are a `kill_app`: DroidBot's first event of a run
+    /// (`input_policy.py` `InputPolicy.start`); the policies of `input_policy.py` send
+    /// none after it (the memory-guided policy of `input_policy2.py` does, to restart the
+    /// app). More than one in a greedy or random run means the folder holds several
+    /// runs, which the counts run on across.
     #[serde(default)]
     pub run_starts: Vec<u64>,
 }

@@ -600,15 +600,25 @@ fn droidbot_baselines_are_not_stuck_and_churn_is_small() {
     }
 }
 
+/// The real DroidBot runs of `../shared/fixtures/droidbot`, or `None` with a notice when
+/// the fixtures are absent (a fresh clone).
+fn droidbot_fixtures() -> Option<std::path::PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/droidbot");
+    if root.is_dir() {
+        Some(root)
+    } else {
+        eprintln!("skipped: {} is absent", root.display());
+        None
+    }
+}
+
 /// Churn of DroidBot's real runs in ../shared/fixtures/droidbot (skipped when absent),
 /// measured with the rule the simulator's runs are measured with.
 #[test]
 fn churn_of_real_droidbot_runs() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/droidbot");
-    if !root.is_dir() {
-        eprintln!("skipped: {} is absent", root.display());
+    let Some(root) = droidbot_fixtures() else {
         return;
-    }
+    };
     for sub in ["habitica", "wikipedia/Wikipedia/droidbot", "qqmusic/output"] {
         let c = sage_explore::droidbot_run_churn(&root.join(sub)).unwrap();
         println!("{sub}: {c:?} churn {:.3}", c.churn());
@@ -841,11 +851,9 @@ fn greedy_runs_log_droidbot_states() {
 /// events (docs/explorer.md, "How far real DroidBot runs get").
 #[test]
 fn simulated_greedy_runs_reach_what_real_droidbot_runs_reach() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/droidbot");
-    if !root.is_dir() {
-        eprintln!("skipped: {} is absent", root.display());
+    let Some(root) = droidbot_fixtures() else {
         return;
-    }
+    };
     let real: Vec<u64> = ["habitica", "wikipedia/Wikipedia/droidbot"]
         .iter()
         .map(|d| {
