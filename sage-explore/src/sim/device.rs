@@ -835,7 +835,7 @@ impl SimDevice {
                 }
             }
             Effect::Back => self.back(false),
-            // Toggle, Login and Leave are handled by `on_hit`, which knows the control.
+            // Toggle, Step, Login and Leave are handled by `on_hit`, which knows the control.
             Effect::None
             | Effect::Toggle
             | Effect::Step { .. }
