@@ -15,6 +15,10 @@ pub struct Observation {
     pub package: Option<String>,
     /// Foreground activity (short or fully qualified), when known.
     pub activity: Option<String>,
+    /// Whether the app under test has an activity in the foreground task (the task
+    /// stack DroidBot reads from `dumpsys activity activities`: its activity depth is
+    /// 0 or more); `None` when the device does not say.
+    pub app_in_task: Option<bool>,
 }
 
 /// What went wrong talking to a device.

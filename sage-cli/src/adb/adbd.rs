@@ -19,6 +19,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 
 use base64::Engine as _;
 use sage_explore::{DeviceError, Observation};
@@ -62,7 +63,36 @@ pub trait ShellDevice: Send {
     ) -> Result<(), DeviceError>;
     /// `am force-stop PKG`.
     fn force_stop(&mut self, package: &str) -> Result<(), DeviceError>;
+    /// `am broadcast -a DROIDBOT_INPUT_TEXT --es text T --ei mode 0`: DroidBot's IME sets
+    /// the focused field's text, replacing what it held.
+    fn set_text(&mut self, text: &str) -> Result<(), DeviceError>;
+    /// The truth of the last observation (a simulator's functional screen id and
+    /// whether it counts as functional), for `--truth-log`; `None` when unknown.
+    fn truth(&self) -> Option<(String, bool)> {
+        None
+    }
+    /// The tasks `dumpsys activity activities` lists, the top task first, each as its
+    /// activities `(package, activity)` from the top down; by default one task holding
+    /// the focused activity.
+    fn tasks(&self) -> Vec<Vec<(String, String)>> {
+        vec![vec![self.focus()]]
+    }
 }
+
+/// The input sources `input` takes before its command (`input touchscreen tap ...`).
+const INPUT_SOURCES: &[&str] = &[
+    "keyboard",
+    "mouse",
+    "joystick",
+    "touchnavigation",
+    "touchpad",
+    "trackball",
+    "dpad",
+    "stylus",
+    "gamepad",
+    "touchscreen",
+    "rotaryencoder",
+];
 
 /// Android key codes the simulated `input keyevent` understands by name.
 fn keycode(name: &str) -> Option<u32> {
@@ -86,6 +116,10 @@ struct Shell<D> {
     device: D,
     files: HashMap<String, Vec<u8>>,
     current: Option<Observation>,
+    /// Commands that acted on the device so far.
+    actions: u64,
+    /// Where every `uiautomator dump` writes the truth of its observation.
+    truth_log: Option<Box<dyn io::Write + Send>>,
 }
 
 /// Output and exit status of one command.
@@ -119,6 +153,8 @@ impl<D: ShellDevice> Shell<D> {
             device,
             files: HashMap::new(),
             current: None,
+            actions: 0,
+            truth_log: None,
         }
     }
 
@@ -132,6 +168,7 @@ impl<D: ShellDevice> Shell<D> {
     /// An action: the screen changes, the observation is stale.
     fn acted(&mut self, r: Result<(), DeviceError>, what: &str) -> Ran {
         self.current = None;
+        self.actions += 1;
         match r {
             Ok(()) => Ran::ok(Vec::new()),
             Err(DeviceError::Fatal(m)) => Ran::fail(format!("Error: {what}: {m}\n")),
@@ -199,7 +236,14 @@ impl<D: ShellDevice> Shell<D> {
     }
 
     fn run(&mut self, words: &[String]) -> Ran {
-        let w: Vec<&str> = words.iter().map(String::as_str).collect();
+        let mut w: Vec<&str> = words.iter().map(String::as_str).collect();
+        // `input [SOURCE] COMMAND ...`: the input source (DroidBot sends
+        // `input touchscreen swipe`) does not change what the simulator does.
+        if w.first() == Some(&"input") && w.get(1).is_some_and(|s| INPUT_SOURCES.contains(s)) {
+            w.remove(1);
+        }
+        let words: Vec<String> = w.iter().map(|s| (*s).to_string()).collect();
+        let words = words.as_slice();
         match w.as_slice() {
             [] => Ran::ok(Vec::new()),
             ["echo", rest @ ..] => Ran::ok(format!("{}\n", rest.join(" "))),
@@ -223,6 +267,7 @@ impl<D: ShellDevice> Shell<D> {
                 self.current = None;
                 match self.device.observe() {
                     Ok(obs) => {
+                        self.log_truth();
                         let xml = obs.xml.clone().into_bytes();
                         self.current = Some(obs);
                         if path == "/dev/tty" || path == "/dev/stdout" {
@@ -316,12 +361,43 @@ impl<D: ShellDevice> Shell<D> {
                     None => Ran::fail("Error: bad base64 message\n"),
                 }
             }
+            [
+                "am",
+                "broadcast",
+                "-a",
+                "DROIDBOT_INPUT_TEXT",
+                "--es",
+                "text",
+                t,
+                "--ei",
+                "mode",
+                m,
+            ] => {
+                // DroidBot's IME: spaces are sent as "--"; mode 0 sets, 1 appends.
+                let text = t.replace("--", " ");
+                let r = match *m {
+                    "0" => self.device.set_text(&text),
+                    "1" => self.device.input_text(&text),
+                    _ => return Ran::fail(format!("Error: bad mode {m}\n")),
+                };
+                let mut ran = self.acted(r, "broadcast");
+                if ran.status == 0 {
+                    ran.out = b"Broadcasting: Intent { act=DROIDBOT_INPUT_TEXT flg=0x400000 (has extras) }\nBroadcast completed: result=0\n".to_vec();
+                }
+                ran
+            }
             ["am", "start", args @ ..] => {
                 let stop = args.contains(&"-S");
+                // `-n PKG/ACT`, or the component as the intent's last word
+                // (`am start PKG/ACT`, as DroidBot's start intent is written).
                 let comp = args
                     .iter()
                     .position(|a| *a == "-n")
                     .and_then(|i| args.get(i + 1))
+                    .or_else(|| {
+                        args.last()
+                            .filter(|a| !a.starts_with('-') && a.contains('/'))
+                    })
                     .copied();
                 let Some((pkg, act)) = comp.and_then(|c| c.split_once('/')) else {
                     return Ran::fail(
@@ -369,6 +445,26 @@ impl<D: ShellDevice> Shell<D> {
         }
     }
 
+    /// One line of `--truth-log` for the observation just taken: the commands that
+    /// acted so far and the truth of what was dumped.
+    fn log_truth(&mut self) {
+        let Some(w) = self.truth_log.as_mut() else {
+            return;
+        };
+        let Some((screen, functional)) = self.device.truth() else {
+            return;
+        };
+        let line = serde_json::json!({
+            "actions": self.actions,
+            "screen": screen,
+            "functional": functional,
+        });
+        if writeln!(w, "{line}").and_then(|()| w.flush()).is_err() {
+            eprintln!("sage adbd: the truth log could not be written; it stops here");
+            self.truth_log = None;
+        }
+    }
+
     fn focus_now(&mut self) -> (String, String) {
         if let Some(o) = self.observation() {
             if let (Some(p), Some(a)) = (&o.package, &o.activity) {
@@ -378,23 +474,50 @@ impl<D: ShellDevice> Shell<D> {
         self.device.focus()
     }
 
-    /// `dumpsys activity activities` in the Android 14 layout.
+    /// `dumpsys activity activities` in the Android 14 layout: every task with its
+    /// activity records (`* Hist #N`, the top first), the top task first.
     fn dumpsys_activities(&mut self) -> String {
         let (pkg, act) = self.focus_now();
         let rec = format!("ActivityRecord{{5e1a2b3 u0 {pkg}/{act} t17}}");
-        format!(
+        let mut tasks = self.device.tasks();
+        // The observation decides what is on top (a stale dump shows an earlier screen).
+        if tasks.first().and_then(|t| t.first()) != Some(&(pkg.clone(), act.clone())) {
+            tasks = vec![vec![(pkg.clone(), act.clone())]];
+        }
+        let mut out = String::from(
             "ACTIVITY MANAGER ACTIVITIES (dumpsys activity activities)\n\
-             Display #0 (activities from top to bottom):\n\
-             \x20 * Task{{4c3b2a1 #17 type=standard A=10123:{pkg} U=0 visible=true visibleRequested=true mode=fullscreen translucent=false sz=1}}\n\
-             \x20   isSleeping=false\n\
-             \x20   topResumedActivity={rec}\n\
-             \x20   * Hist  #0: {rec}\n\
-             \x20     packageName={pkg} processName={pkg}\n\
-             \x20     state=RESUMED\n\n\
-             \x20 Resumed activities in task display areas (from top to bottom):\n\
-             \x20   Resumed: {rec}\n\n\
-             \x20 ResumedActivity: {rec}\n"
-        )
+             Display #0 (activities from top to bottom):\n",
+        );
+        for (k, task) in tasks.iter().enumerate() {
+            let id = 17 + k;
+            let owner = task.last().map_or("", |(p, _)| p.as_str());
+            let _ = writeln!(
+                out,
+                "  * Task{{4c3b2a{k} #{id} type=standard A=10123:{owner} U=0 visible={} sz={}}}",
+                k == 0,
+                task.len()
+            );
+            if k == 0 {
+                let _ = writeln!(out, "    topResumedActivity={rec}");
+            }
+            for (i, (p, a)) in task.iter().enumerate() {
+                let n = task.len() - 1 - i;
+                let _ = writeln!(
+                    out,
+                    "    * Hist  #{n}: ActivityRecord{{5e1a2{id:02}{i} u0 {p}/{a} t{id}}}\n      packageName={p} processName={p}\n      state={}",
+                    if k == 0 && i == 0 {
+                        "RESUMED"
+                    } else {
+                        "STOPPED"
+                    }
+                );
+            }
+        }
+        let _ = write!(
+            out,
+            "\n  Resumed activities in task display areas (from top to bottom):\n    Resumed: {rec}\n\n  ResumedActivity: {rec}\n"
+        );
+        out
     }
 
     /// `dumpsys window windows` in the Android 14 layout.
@@ -529,9 +652,22 @@ impl Drop for Adbd {
 /// the adb server holds one per `adb connect`). Commands from all connections run one
 /// at a time on the one device.
 pub fn spawn<D: ShellDevice + 'static>(listener: TcpListener, device: D) -> io::Result<Adbd> {
+    spawn_logging(listener, device, None)
+}
+
+/// [`spawn`], writing one JSON line per `uiautomator dump` to `truth_log`:
+/// `{"actions": N, "screen": ID, "functional": BOOL}` (N: the commands that acted on the
+/// device before the dump), when the device knows its truth ([`ShellDevice::truth`]).
+pub fn spawn_logging<D: ShellDevice + 'static>(
+    listener: TcpListener,
+    device: D,
+    truth_log: Option<Box<dyn io::Write + Send>>,
+) -> io::Result<Adbd> {
     let port = listener.local_addr()?.port();
     let stop = Arc::new(AtomicBool::new(false));
-    let shell = Arc::new(Mutex::new(Shell::new(device)));
+    let mut sh = Shell::new(device);
+    sh.truth_log = truth_log;
+    let shell = Arc::new(Mutex::new(sh));
     let stop2 = Arc::clone(&stop);
     std::thread::spawn(move || {
         for conn in listener.incoming() {
@@ -553,7 +689,6 @@ pub fn spawn<D: ShellDevice + 'static>(listener: TcpListener, device: D) -> io::
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::io::Write as _;
 
     /// A scripted device that records what it was asked to do.
     #[derive(Default)]
@@ -586,6 +721,7 @@ mod tests {
                 screenshot: Some(b"\x89PNG\r\n\x1a\n\0\r\n".to_vec()),
                 package: Some("com.example".into()),
                 activity: Some(".Main".into()),
+                app_in_task: None,
             })
         }
         fn focus(&self) -> (String, String) {
@@ -637,6 +773,13 @@ mod tests {
         fn force_stop(&mut self, p: &str) -> Result<(), DeviceError> {
             self.log.lock().unwrap().push(format!("stop {p}"));
             Ok(())
+        }
+        fn set_text(&mut self, t: &str) -> Result<(), DeviceError> {
+            self.log.lock().unwrap().push(format!("set text {t}"));
+            Ok(())
+        }
+        fn truth(&self) -> Option<(String, bool)> {
+            Some((format!("s{}", self.observes), self.observes % 2 == 1))
         }
     }
 
@@ -696,6 +839,74 @@ mod tests {
             String::from_utf8(sh.run_line("input text a$(am force-stop com.example)")).unwrap();
         assert!(out.contains("syntax error"));
         assert_eq!(log.lock().unwrap().len(), 8);
+    }
+
+    /// A writer whose bytes a test reads back.
+    #[derive(Clone, Default)]
+    struct Shared(Arc<Mutex<Vec<u8>>>);
+
+    impl io::Write for Shared {
+        fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn droidbot_commands_and_the_truth_log() {
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let mut sh = Shell::new(Fake {
+            log: Arc::clone(&log),
+            ..Fake::default()
+        });
+        let truth = Shared::default();
+        sh.truth_log = Some(Box::new(truth.clone()));
+        sh.run_line("uiautomator dump /sdcard/window_dump.xml");
+        // DroidBot's start intent names the component without -n; its IME sends spaces
+        // as "--" and sets (mode 0) or appends (mode 1).
+        let out = String::from_utf8(sh.run_line("am start com.example/.Main")).unwrap();
+        assert!(out.contains("cmp=com.example/.Main"), "{out}");
+        // DroidBot touches with a 200 ms drag at one point through the touchscreen source.
+        sh.run_line("input touchscreen swipe 5 6 5 6 200");
+        sh.run_line("input touchscreen swipe 5 6 5 6 500");
+        let out = String::from_utf8(
+            sh.run_line("am broadcast -a DROIDBOT_INPUT_TEXT --es text Hello--World --ei mode 0"),
+        )
+        .unwrap();
+        assert!(out.contains("Broadcast completed"), "{out}");
+        sh.run_line("am broadcast -a DROIDBOT_INPUT_TEXT --es text more --ei mode 1");
+        let bad = String::from_utf8(
+            sh.run_line("am broadcast -a DROIDBOT_INPUT_TEXT --es text x --ei mode 7"),
+        )
+        .unwrap();
+        assert!(bad.contains("bad mode"), "{bad}");
+        sh.run_line("uiautomator dump /dev/tty");
+        assert_eq!(
+            *log.lock().unwrap(),
+            [
+                "start com.example Some(\".Main\") false",
+                "swipe 5 6 5 6",
+                "long 5 6",
+                "set text Hello World",
+                "text more",
+            ]
+        );
+        // One line per dump: the commands that acted before it, and its truth.
+        let lines = String::from_utf8(truth.0.lock().unwrap().clone()).unwrap();
+        let rows: Vec<serde_json::Value> = lines
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(rows.len(), 2, "{lines}");
+        assert_eq!(rows[0]["actions"], 0);
+        assert_eq!(rows[0]["screen"], "s1");
+        assert_eq!(rows[0]["functional"], true);
+        assert_eq!(rows[1]["actions"], 5);
+        assert_eq!(rows[1]["screen"], "s2");
+        assert_eq!(rows[1]["functional"], false);
     }
 
     #[test]

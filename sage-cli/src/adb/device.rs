@@ -7,7 +7,9 @@ use sage_explore::{Device, DeviceError, Observation};
 use sage_graph::{Action, Point};
 
 use super::dump::{DumpFailure, dump_command, keep_app_windows, read_dump_output};
-use super::dumpsys::{StartResult, parse_activities, parse_am_start, parse_window, parse_wm_size};
+use super::dumpsys::{
+    StartResult, parse_activities, parse_am_start, parse_window, parse_wm_size, top_task_packages,
+};
 use super::server::{AdbError, AdbServer, undo_crlf};
 use super::shell::{self, TypeCommand};
 
@@ -45,6 +47,10 @@ impl Default for AdbOptions {
         }
     }
 }
+
+/// The foreground package and activity, and whether the app under test has an
+/// activity in the foreground task (`None`: unknown).
+type Focus = (Option<String>, Option<String>, Option<bool>);
 
 /// An Android device reached through an adb server, selected by serial
 /// (`emulator-5554`, `R58M12ABCDE`, `127.0.0.1:5555`).
@@ -320,15 +326,18 @@ impl AdbDevice {
         }
     }
 
-    fn foreground(&self) -> Result<(Option<String>, Option<String>), DeviceError> {
+    /// The foreground package and activity, and whether the app under test has an
+    /// activity in the foreground task.
+    fn foreground(&self) -> Result<Focus, DeviceError> {
         let acts = self.sh("dumpsys activity activities")?;
+        let in_task = top_task_packages(&acts).map(|ps| ps.contains(&self.package));
         let fg = match parse_activities(&acts) {
             Some(fg) => Some(fg),
             None => parse_window(&self.sh("dumpsys window windows")?),
         };
         Ok(match fg {
-            Some(f) => (Some(f.package), Some(f.activity)),
-            None => (None, None),
+            Some(f) => (Some(f.package), Some(f.activity), in_task),
+            None => (None, None, in_task),
         })
     }
 
@@ -408,7 +417,7 @@ impl Device for AdbDevice {
         })?;
         self.rotation = rotation_of(&xml);
         let screenshot = self.screenshot()?;
-        let (package, activity) = self.foreground()?;
+        let (package, activity, app_in_task) = self.foreground()?;
         if self.restart_pending {
             self.restart_pending = false;
             if package.as_deref() != Some(self.package.as_str()) {
@@ -424,6 +433,7 @@ impl Device for AdbDevice {
             screenshot,
             package,
             activity,
+            app_in_task,
         })
     }
 

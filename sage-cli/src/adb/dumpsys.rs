@@ -87,6 +87,39 @@ pub fn parse_activities(text: &str) -> Option<Foreground> {
     None
 }
 
+/// The packages of the foreground task's activities in `dumpsys activity activities`,
+/// read as DroidBot's `Device.get_current_activity_stack` reads them: the top activity
+/// is the first `Hist #N: ActivityRecord{... PKG/ACT tT}` record, and the foreground task
+/// is the records of its task `T`. `None` when no record is listed.
+pub fn top_task_packages(text: &str) -> Option<Vec<String>> {
+    let records = text
+        .lines()
+        .map(str::trim_start)
+        .filter(|l| l.starts_with("* Hist") || l.starts_with("Hist"))
+        .filter_map(|l| {
+            let fg = component_in(l)?;
+            let inner = &l[l.find("ActivityRecord{")?..];
+            let inner = &inner[..inner.find('}')?];
+            let task = inner
+                .split_whitespace()
+                .rev()
+                .find(|t| {
+                    t.starts_with('t') && t.len() > 1 && t[1..].bytes().all(|b| b.is_ascii_digit())
+                })?
+                .to_string();
+            Some((task, fg.package))
+        })
+        .collect::<Vec<_>>();
+    let (top, _) = records.first()?;
+    Some(
+        records
+            .iter()
+            .filter(|(t, _)| t == top)
+            .map(|(_, p)| p.clone())
+            .collect(),
+    )
+}
+
 /// The focused application from `dumpsys window` (`mCurrentFocus`, else `mFocusedApp`).
 /// The current focus is the window that receives input, which names the right package
 /// for dialogs that other apps show (permission prompts); when it is a system window
@@ -200,6 +233,32 @@ mod tests {
         for (file, p, a) in cases {
             assert_eq!(parse_activities(&data(file)), fg(p, a), "{file}");
         }
+    }
+
+    #[test]
+    fn the_foreground_task_is_the_top_records_task() {
+        // Android 8: two activities of one task, the launcher's task below.
+        assert_eq!(
+            top_task_packages(&data("activities_android8.txt")),
+            Some(vec!["com.android.settings".to_string(); 2])
+        );
+        // Android 14: the launcher's and Chrome's tasks are listed after the top one
+        // and are not part of it.
+        assert_eq!(
+            top_task_packages(&data("activities_android14.txt")),
+            Some(vec!["com.google.android.apps.messaging".to_string()])
+        );
+        // A store page over the app in a task of its own: the app is not in front.
+        let two = "  * Task{a #18 type=standard A=10001:com.android.vending sz=1}\n    \
+                   * Hist  #0: ActivityRecord{1 u0 com.android.vending/.AssetBrowserActivity t18}\n  \
+                   * Task{b #17 type=standard A=10123:com.x sz=2}\n    \
+                   * Hist  #1: ActivityRecord{2 u0 com.x/.DetailActivity t17}\n    \
+                   * Hist  #0: ActivityRecord{3 u0 com.x/.MainActivity t17}\n";
+        assert_eq!(
+            top_task_packages(two),
+            Some(vec!["com.android.vending".to_string()])
+        );
+        assert_eq!(top_task_packages("no records here"), None);
     }
 
     #[test]

@@ -21,7 +21,9 @@ adb:127.0.0.1:PORT --app PKG` explores it through the adb server, exactly as it 
 phone. The `shell:` and `exec:` services answer `uiautomator dump`, `cat`, `rm`, \
 `screencap -p`, `input tap/swipe/keyevent/text`, `am start [-S] -n`, `am force-stop`, \
 `monkey -p`, `dumpsys activity activities`, `dumpsys window`, `wm size`, `ime list`, \
-`settings get` and `cmd package resolve-activity`.
+`settings get`, `cmd package resolve-activity`, and DroidBot's IME broadcast \
+(`am broadcast -a DROIDBOT_INPUT_TEXT`). With --truth-log it writes the simulator's truth \
+of every dump, so that a tool driving the device can be measured in truth screens.
 
 On start it prints one JSON line on stdout: {\"serial\", \"port\", \"package\", \
 \"activity\"}; then it serves until killed. With the same --seed (and --screenshots) as \
@@ -53,6 +55,12 @@ pub struct ServeAdbArgs {
     /// Draw screenshots for `screencap -p` (otherwise it prints nothing).
     #[arg(long)]
     pub screenshots: bool,
+    /// Write the simulator's truth of every `uiautomator dump` to FILE, one JSON line
+    /// each: `{"actions": N, "screen": ID, "functional": BOOL}` (N: the commands that
+    /// acted on the device before the dump). Measures any tool that drives the served
+    /// app (e.g. DroidBot through `scripts/droidbot-on-sim.sh`) in truth screens.
+    #[arg(long, value_name = "FILE")]
+    pub truth_log: Option<std::path::PathBuf>,
 }
 
 /// Loads `sim:gen:SEED` or `sim:PATH`.
@@ -88,7 +96,15 @@ pub fn run(args: &ServeAdbArgs) -> anyhow::Result<Outcome> {
     let activity = super::adbd::ShellDevice::launcher_activity(&dev);
     let listener = TcpListener::bind(("127.0.0.1", args.port))
         .with_context(|| format!("binding 127.0.0.1:{}", args.port))?;
-    let adbd = super::adbd::spawn(listener, dev).context("starting the simulated adbd")?;
+    let truth_log: Option<Box<dyn std::io::Write + Send>> = match &args.truth_log {
+        Some(p) => Some(Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p)
+                .with_context(|| format!("--truth-log {}: cannot create it", p.display()))?,
+        ))),
+        None => None,
+    };
+    let adbd = super::adbd::spawn_logging(listener, dev, truth_log)
+        .context("starting the simulated adbd")?;
     let port = adbd.port();
     // One line, flushed: scripts and tests read it to learn the port.
     let line = json!({

@@ -1,6 +1,6 @@
 //! The simulator behind the simulated adbd: [`ShellDevice`] for `SimDevice`.
 
-use sage_explore::{Device, DeviceError, Observation, SimDevice};
+use sage_explore::{Device, DeviceError, Observation, SimDevice, SimTruth as _};
 
 use super::adbd::ShellDevice;
 
@@ -10,10 +10,7 @@ impl ShellDevice for SimDevice {
     }
 
     fn launcher_activity(&self) -> Option<String> {
-        let app = self.app();
-        app.screen(&app.launch)
-            .map(|s| s.activity.clone())
-            .filter(|a| !a.is_empty())
+        Some(SimDevice::launcher_activity(self)).filter(|a| !a.is_empty())
     }
 
     fn screen_size(&self) -> (u32, u32) {
@@ -68,5 +65,56 @@ impl ShellDevice for SimDevice {
 
     fn force_stop(&mut self, package: &str) -> Result<(), DeviceError> {
         SimDevice::force_stop(self, package)
+    }
+
+    fn set_text(&mut self, text: &str) -> Result<(), DeviceError> {
+        self.set_focused_text(text)
+    }
+
+    fn tasks(&self) -> Vec<Vec<(String, String)>> {
+        self.task_stack()
+    }
+
+    fn truth(&self) -> Option<(String, bool)> {
+        self.observed_truth().map(|t| (t.id.clone(), t.functional))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use sage_explore::{Archetype, SimDevice, generate_as};
+
+    use super::ShellDevice;
+
+    /// The activity the served device names (its JSON line, `cmd package
+    /// resolve-activity`) is the one `am start` accepts, also for apps whose first
+    /// screen comes before home (a welcome or onboarding screen).
+    #[test]
+    fn the_named_launcher_activity_is_the_one_that_starts() {
+        for archetype in [
+            Archetype::Tabs,
+            Archetype::LoginFirst,
+            Archetype::Onboarding,
+        ] {
+            let app = generate_as(4, 120, archetype).unwrap();
+            let mut dev = SimDevice::shared(Arc::new(app), 1);
+            let act = ShellDevice::launcher_activity(&dev).unwrap();
+            let pkg = ShellDevice::package(&dev);
+            assert!(
+                ShellDevice::am_start(&mut dev, &pkg, Some(&act), false).is_ok(),
+                "{archetype:?}: {act}"
+            );
+            // The app's task holds it (a permission prompt may be shown above it).
+            let tasks = dev.task_stack();
+            assert!(
+                tasks
+                    .iter()
+                    .flatten()
+                    .any(|t| *t == (pkg.clone(), act.clone())),
+                "{archetype:?}: {tasks:?}"
+            );
+        }
     }
 }

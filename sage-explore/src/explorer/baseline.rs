@@ -354,6 +354,12 @@ pub struct GreedyExplorer {
     pub shuffle: Option<u64>,
     /// Checkpointable state.
     pub memory: GreedyMemory,
+    /// The key of the order in which DroidBot's Python iterates a set of state strings
+    /// (`nx.descendants` in `UTG.get_reachable_states`): CPython orders a set of
+    /// strings by their hashes, which a random per-process key salts
+    /// (`PYTHONHASHSEED`). Here a keyed hash of each state string, the key being the
+    /// run seed: one order per run, unrelated to how far the states are.
+    pub set_key: u64,
 }
 
 /// `MAX_NUM_RESTARTS`.
@@ -364,6 +370,15 @@ const MAX_STEPS_OUTSIDE: u32 = 5;
 const MAX_STEPS_OUTSIDE_KILL: u32 = 10;
 const START_KEY: &str = "IntentEvent(intent=start)";
 const STOP_KEY: &str = "IntentEvent(intent=stop)";
+
+/// A hash of `s` salted by `key` (FNV-1a, the key mixed in and the result finalised
+/// with SplitMix64's mixer): the stand-in for CPython's salted string hash.
+fn keyed_hash(key: u64, s: &str) -> u64 {
+    let mut z = fnv1a(s) ^ key.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
 
 /// Where the app is, as DroidBot's `get_app_activity_depth` sees it.
 enum Depth {
@@ -382,7 +397,16 @@ impl GreedyExplorer {
             order,
             shuffle: None,
             memory: GreedyMemory::default(),
+            set_key: 0,
         }
+    }
+
+    /// The same baseline whose set iteration order is keyed by `seed` (the run seed;
+    /// see [`GreedyExplorer::set_key`]).
+    #[must_use]
+    pub fn keyed(mut self, seed: u64) -> Self {
+        self.set_key = seed;
+        self
     }
 
     /// DroidBot's `-random` mode with run seed `seed`.
@@ -529,8 +553,9 @@ impl GreedyExplorer {
         Some(out)
     }
 
-    /// `UTG.get_reachable_states` (`nx.descendants`, a set whose order DroidBot does
-    /// not fix: here breadth-first).
+    /// `UTG.get_reachable_states`: the states reachable in the own graph, in the order
+    /// DroidBot's Python iterates the set `nx.descendants` returns (by a keyed hash of
+    /// the state string, [`GreedyExplorer::set_key`]), not by distance.
     fn reachable(&self, from: &str) -> Vec<String> {
         let mut seen = BTreeSet::from([from.to_string()]);
         let mut queue = VecDeque::from([from.to_string()]);
@@ -545,6 +570,7 @@ impl GreedyExplorer {
                 }
             }
         }
+        out.sort_by_cached_key(|s| keyed_hash(self.set_key, s));
         out
     }
 
@@ -614,8 +640,16 @@ impl GreedyExplorer {
             new,
             untried: self.untried(&cur),
         });
+        // `DeviceState.get_app_activity_depth`: the app's place in the foreground task
+        // (`-1` when the task holds none of its activities: the launcher, or another app
+        // in a task of its own such as an ad's store page). A device that does not say
+        // which task is in front counts every other app as one above the app.
         let depth = match s.here() {
-            Here::Outside { package } if package.contains("launcher") || package.is_empty() => {
+            Here::Outside { package }
+                if package.contains("launcher")
+                    || package.is_empty()
+                    || s.app_in_task() == Some(false) =>
+            {
                 Depth::Gone
             }
             Here::Outside { .. } => Depth::Background,
@@ -822,6 +856,45 @@ mod tests {
             panic!("{:?}", ev[1]);
         };
         assert_eq!(from, to);
+    }
+
+    /// `UTG.get_reachable_states` iterates a set: every reachable state once, in an
+    /// order that depends on the key (the run seed) and not on the distance, and is
+    /// the same for the same key.
+    #[test]
+    fn reachable_states_come_in_a_keyed_set_order() {
+        let mut g = GreedyExplorer::new(SearchOrder::Dfs);
+        let edge = |to: &str| (to.to_string(), Vec::new());
+        // a -> b -> c -> ... -> j: a chain, so breadth-first order is b, c, d, ...
+        let names: Vec<String> = "abcdefghij".chars().map(String::from).collect();
+        for w in names.windows(2) {
+            g.memory.utg.insert(
+                w[0].clone(),
+                GreedyState {
+                    edges: vec![edge(&w[1])],
+                    ..GreedyState::default()
+                },
+            );
+        }
+        let orders: Vec<Vec<String>> = (0..8)
+            .map(|k| {
+                g.set_key = k;
+                g.reachable("a")
+            })
+            .collect();
+        for o in &orders {
+            let set: BTreeSet<&String> = o.iter().collect();
+            assert_eq!(set.len(), 9, "{o:?}");
+            assert!(!set.contains(&"a".to_string()));
+        }
+        let distinct: BTreeSet<&Vec<String>> = orders.iter().collect();
+        assert!(distinct.len() > 4, "the key changes the order: {orders:?}");
+        assert!(
+            orders.iter().any(|o| o[0] != "b"),
+            "not breadth-first: {orders:?}"
+        );
+        g.set_key = 3;
+        assert_eq!(g.reachable("a"), orders[3], "same key, same order");
     }
 
     #[test]

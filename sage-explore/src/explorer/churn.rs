@@ -477,6 +477,7 @@ mod tests {
                 screenshot: None,
                 package: Some(package.into()),
                 activity: Some(".Main".into()),
+                app_in_task: None,
             })
         }
         fn perform(&mut self, _: &sage_graph::Action) -> Result<(), crate::DeviceError> {

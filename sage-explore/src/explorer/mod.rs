@@ -216,6 +216,7 @@ impl Explorer {
             } else {
                 GreedyExplorer::new(order)
             }
+            .keyed(seed)
         };
         let driver = match policy {
             Policy::Sage => Driver::Sage(SageExplorer::new(budgets, annotator, size)?),
@@ -253,7 +254,8 @@ impl Explorer {
                     GreedyExplorer::shuffled(*order, cp.seed)
                 } else {
                     GreedyExplorer::new(*order)
-                };
+                }
+                .keyed(cp.seed);
                 g.memory = memory.clone();
                 // The device restarts on resume: the last event's landing is unknown.
                 g.memory.last = None;

@@ -447,6 +447,8 @@ pub struct Session {
     current: Option<Screen>,
     /// Foreground activity of the last good dump.
     activity: Option<String>,
+    /// Whether the app had an activity in the foreground task at the last dump.
+    app_in_task: Option<bool>,
     /// Raw XML of the last good dump, to catch stale dumps.
     last_xml: String,
     /// Nesting of re-observations after a suspicious dump.
@@ -519,6 +521,7 @@ impl Session {
             dedup,
             current: None,
             activity: None,
+            app_in_task: None,
             last_xml: String::new(),
             rechecks: 0,
             acted: false,
@@ -554,6 +557,7 @@ impl Session {
             dedup,
             current: None,
             activity: None,
+            app_in_task: None,
             last_xml: String::new(),
             rechecks: 0,
             acted: false,
@@ -597,6 +601,12 @@ impl Session {
     /// Foreground activity of the last good dump, when the device reported one.
     pub fn current_activity(&self) -> Option<&str> {
         self.activity.as_deref()
+    }
+
+    /// Whether the app under test had an activity in the foreground task at the last
+    /// good dump, when the device reported it ([`crate::Observation::app_in_task`]).
+    pub fn app_in_task(&self) -> Option<bool> {
+        self.app_in_task
     }
 
     /// Records that `action` on `from` was performed and landed on `to` (a transition
@@ -796,6 +806,7 @@ impl Session {
         let parsed = Screen::parse(&obs.xml, "<device dump>").ok();
         self.last_xml = obs.xml;
         self.activity.clone_from(&obs.activity);
+        self.app_in_task = obs.app_in_task;
         // The dump's own package first: a system dialog over the app (an ANR) is
         // drawn by `android` while the focused package may still be the app's.
         let package = parsed

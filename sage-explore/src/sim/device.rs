@@ -195,8 +195,10 @@ impl Frame {
 #[derive(Clone, Copy)]
 enum Op<'a> {
     Tap(i32, i32),
-    /// A long press: no simulated control is long-clickable, so it changes nothing.
-    LongPress,
+    /// A press held at one point. No simulated control is long-clickable, so, as on a
+    /// phone (`View.onTouchEvent` posts no long-press check for a view that is not
+    /// long-clickable), it is a click on what lies there when the finger lifts.
+    LongPress(i32, i32),
     Swipe(i32, i32, i32, i32),
     /// Tap to focus, then type (appending, as `input text` does).
     TypeAt(i32, i32, &'a str),
@@ -204,6 +206,8 @@ enum Op<'a> {
     /// does: DroidBot's `SetTextEvent`).
     SetTextAt(i32, i32, &'a str),
     Input(&'a str),
+    /// Set the focused field's text (replacing it): DroidBot's IME in set-text mode.
+    SetText(&'a str),
     Key(u32),
     Start(&'a str, Option<&'a str>, bool),
     ForceStop(&'a str),
@@ -396,6 +400,50 @@ impl SimDevice {
         }
     }
 
+    /// The tasks of `dumpsys activity activities`, the top task first, each as its
+    /// activities `(package, activity)` from the top down. The app's back stack is one
+    /// task (consecutive screens of one activity are one activity record); the
+    /// permission prompt is an activity of the app's task (the app started it for a
+    /// result); another app (an ad's target) and the launcher run in tasks of their own
+    /// above it.
+    pub fn task_stack(&self) -> Vec<Vec<(String, String)>> {
+        let mut app_task: Vec<(String, String)> = Vec::new();
+        if self.alive {
+            for f in self.stack.iter().rev() {
+                let act = self
+                    .app
+                    .screens
+                    .get(f.screen as usize)
+                    .map_or_else(String::new, |s| s.activity.clone());
+                if app_task.last().is_none_or(|(_, a)| *a != act) {
+                    app_task.push((self.app.package.clone(), act));
+                }
+            }
+        }
+        let mut tasks = Vec::new();
+        match &self.fg {
+            Foreground::Launcher => {
+                tasks.push(vec![(LAUNCHER_PACKAGE.into(), LAUNCHER_ACTIVITY.into())]);
+            }
+            Foreground::External(p) => tasks.push(vec![(p.clone(), format!("{p}.MainActivity"))]),
+            Foreground::App if self.sys == Some(SysDialog::Permission) => app_task.insert(
+                0,
+                (
+                    render::PERMISSION_PACKAGE.into(),
+                    render::PERMISSION_ACTIVITY.into(),
+                ),
+            ),
+            Foreground::App => {}
+        }
+        if !app_task.is_empty() {
+            tasks.push(app_task);
+        }
+        if tasks.is_empty() {
+            tasks.push(vec![self.current_focus()]);
+        }
+        tasks
+    }
+
     /// A PNG screenshot of the current screen (`screencap -p`), drawn now and not kept.
     pub fn screenshot(&mut self) -> Option<Vec<u8>> {
         let layout = self.current_layout();
@@ -413,10 +461,10 @@ impl SimDevice {
         self.act(Op::Tap(x, y))
     }
 
-    /// `input swipe X Y X Y 800` (a long press at one point).
+    /// `input swipe X Y X Y 800` (a long press at one point): a click on what lies
+    /// there, since no simulated control is long-clickable.
     pub fn long_press_at(&mut self, x: i32, y: i32) -> Result<(), DeviceError> {
-        let _ = (x, y);
-        self.act(Op::LongPress)
+        self.act(Op::LongPress(x, y))
     }
 
     /// `input swipe X1 Y1 X2 Y2`.
@@ -439,6 +487,13 @@ impl SimDevice {
     /// `input text TEXT`: types into the focused field (nothing if none is focused).
     pub fn input_text(&mut self, text: &str) -> Result<(), DeviceError> {
         self.act(Op::Input(text))
+    }
+
+    /// Sets the focused field's text, replacing what it held: the set-text mode of
+    /// DroidBot's IME (`am broadcast -a DROIDBOT_INPUT_TEXT ... --ei mode 0`, sent after
+    /// the touch that focuses the field).
+    pub fn set_focused_text(&mut self, text: &str) -> Result<(), DeviceError> {
+        self.act(Op::SetText(text))
     }
 
     /// `am start [-S] -n PACKAGE/ACTIVITY` (`stop`: force-stop first). Starting the
@@ -554,7 +609,9 @@ impl SimDevice {
             self.exit_armed = false;
         }
         match op {
-            Op::Tap(x, y) => {
+            // A press held at one point is a click when the finger lifts: no simulated
+            // control is long-clickable (`View.onTouchEvent`).
+            Op::Tap(x, y) | Op::LongPress(x, y) => {
                 let hit = self.current_layout().hit_at(x, y).clone();
                 self.on_hit(hit);
             }
@@ -585,6 +642,7 @@ impl SimDevice {
                 }
             }
             Op::Input(text) => self.type_text(text),
+            Op::SetText(text) => self.set_text(text),
             Op::Key(KEYCODE_BACK) => self.back(true),
             Op::Key(KEYCODE_HOME) => {
                 self.fg = Foreground::Launcher;
@@ -606,8 +664,8 @@ impl SimDevice {
                     }
                 }
             }
-            // No simulated control is long-clickable; other key codes do nothing.
-            Op::LongPress | Op::Key(_) => {}
+            // Other key codes do nothing.
+            Op::Key(_) => {}
             Op::Start(package, activity, stop) => {
                 if package != self.app.package {
                     if package.is_empty() {
@@ -645,7 +703,9 @@ impl SimDevice {
         Ok(())
     }
 
-    fn launcher_activity(&self) -> String {
+    /// The activity the launcher starts: that of the app's first screen (the welcome or
+    /// onboarding screen of an app that has them, else the home screen).
+    pub fn launcher_activity(&self) -> String {
         self.app
             .screen(self.app.first_screen())
             .map_or_else(String::new, |s| s.activity.clone())
@@ -1212,11 +1272,16 @@ impl SimDevice {
             screenshot
         };
         self.observed = Some(truth);
+        let app_in_task = self
+            .task_stack()
+            .first()
+            .is_some_and(|t| t.iter().any(|(p, _)| *p == self.app.package));
         Ok(Observation {
             xml,
             screenshot,
             package: Some(package),
             activity: Some(activity),
+            app_in_task: Some(app_in_task),
         })
     }
 }
@@ -1241,8 +1306,8 @@ impl Device for SimDevice {
                 self.act(Op::Tap(p.x, p.y))
             }
             Action::LongPress { target } => {
-                let _ = target;
-                self.act(Op::LongPress)
+                let p = target.bounds.center();
+                self.act(Op::LongPress(p.x, p.y))
             }
             Action::Swipe { from, to, .. } => self.act(Op::Swipe(from.x, from.y, to.x, to.y)),
             // A type action sets the field's text, as DroidBot's `SetTextEvent` does

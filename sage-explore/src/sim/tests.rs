@@ -2,6 +2,7 @@
 //! and every realism feature and fault kind.
 
 use std::collections::BTreeSet;
+use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -1665,4 +1666,82 @@ fn a_swipe_within_the_touch_slop_taps_and_a_longer_one_scrolls() {
     assert_eq!(truth(&dev), "home");
     dev.swipe(c.x, c.y + 300, c.x, c.y - 300).unwrap();
     assert_eq!(truth(&dev), "home", "a swipe scrolls");
+}
+
+/// `dumpsys activity activities` of the simulated device: the permission prompt is an
+/// activity of the app's task, a store page an ad opens is a task of its own above it,
+/// and the observation says whether the app is in the foreground task.
+#[test]
+fn the_task_stack_puts_the_app_under_a_prompt_but_not_under_another_apps_task() {
+    let app = crate::generate(3, 60).unwrap();
+    let pkg = app.package.clone();
+    let mut dev = SimDevice::new(app, 1);
+    dev.restart_app().unwrap();
+    let obs = dev.observe().unwrap();
+    let tasks = dev.task_stack();
+    if obs.package.as_deref() != Some(pkg.as_str()) {
+        // The first start asks for a permission: the prompt is on top of the app's task.
+        assert_eq!(tasks.len(), 1, "{tasks:?}");
+        assert_ne!(tasks[0][0].0, pkg);
+        assert!(tasks[0].iter().skip(1).all(|(p, _)| *p == pkg), "{tasks:?}");
+        assert_eq!(obs.app_in_task, Some(true));
+    }
+    dev.am_start("com.android.vending", None, false).unwrap();
+    let obs = dev.observe().unwrap();
+    let tasks = dev.task_stack();
+    assert_eq!(
+        tasks[0],
+        [(
+            "com.android.vending".to_string(),
+            "com.android.vending.MainActivity".to_string()
+        )]
+    );
+    assert!(tasks[1].iter().all(|(p, _)| *p == pkg), "{tasks:?}");
+    assert_eq!(obs.app_in_task, Some(false));
+    dev.force_stop(&pkg).unwrap();
+    dev.key_event(3).unwrap();
+    assert_eq!(dev.task_stack().len(), 1, "a stopped app has no task");
+    assert_eq!(dev.observe().unwrap().app_in_task, Some(false));
+}
+
+/// A press held at one point (`input swipe X Y X Y 800`, DroidBot's 500 ms
+/// centre-to-centre scroll) is a click on a control that is not long-clickable, as
+/// `View.onTouchEvent` makes it on a phone: it lands where a tap lands.
+#[test]
+fn a_long_press_on_a_control_that_is_not_long_clickable_is_a_click() {
+    let app = Arc::new(crate::generate(5, 60).unwrap());
+    let mut tapped = SimDevice::shared(Arc::clone(&app), 1);
+    let mut held = SimDevice::shared(Arc::clone(&app), 1);
+    let mut moved = 0;
+    for dev in [&mut tapped, &mut held] {
+        dev.restart_app().unwrap();
+    }
+    for _ in 0..6 {
+        let obs = tapped.observe().unwrap();
+        assert_eq!(obs.xml, held.observe().unwrap().xml);
+        let screen = Screen::parse(&obs.xml, "<t>").unwrap();
+        let Some(n) = screen
+            .nodes
+            .iter()
+            .rfind(|n| n.flags.clickable && !n.flags.long_clickable)
+        else {
+            break;
+        };
+        let c = n.bounds.center();
+        let before = tapped.observed_truth().unwrap().id.clone();
+        tapped.tap_at(c.x, c.y).unwrap();
+        held.long_press_at(c.x, c.y).unwrap();
+        tapped.observe().unwrap();
+        held.observe().unwrap();
+        let (a, b) = (
+            tapped.observed_truth().unwrap(),
+            held.observed_truth().unwrap(),
+        );
+        assert_eq!(a.id, b.id);
+        moved += usize::from(a.id != before);
+    }
+    assert!(
+        moved > 0,
+        "no tap changed the screen: the test checks nothing"
+    );
 }

@@ -877,3 +877,41 @@ fn simulated_greedy_runs_reach_what_real_droidbot_runs_reach() {
         }
     }
 }
+
+/// DroidBot's activity depth: a store page an ad opens runs in a task of its own, the
+/// app is not in the foreground task (depth -1), and the greedy baselines send the
+/// start intent at once (`generate_event_based_on_utg`), never an event on the store.
+#[test]
+fn greedy_baselines_restart_from_another_apps_task() {
+    let a = Arc::new(sage_explore::generate_as(1, 400, sage_explore::Archetype::Tabs).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let mut outside_seen = 0;
+    for policy in [Policy::DfsGreedy, Policy::BfsGreedy] {
+        let out = dir.path().join(format!("{policy:?}"));
+        run(&a, policy, 300, FaultConfig::none(), Some(&out));
+        let events: Vec<serde_json::Value> = std::fs::read_to_string(out.join(files::EVENTS))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        for (i, e) in events.iter().enumerate() {
+            if e["kind"] != "observe" || e["package"] != "com.android.vending" {
+                continue;
+            }
+            outside_seen += 1;
+            let next = events[i + 1..]
+                .iter()
+                .find(|n| n["kind"] == "act" || n["kind"] == "restart" || n["kind"] == "stop_app");
+            let Some(next) = next else { continue };
+            assert_eq!(
+                next["action"]["kind"], "launch",
+                "{policy:?}: after the store page at step {}: {next}",
+                e["step"]
+            );
+        }
+    }
+    assert!(
+        outside_seen > 0,
+        "no run opened the store: the test checks nothing"
+    );
+}
