@@ -368,3 +368,29 @@ fn a_run_whose_device_is_killed_stops_with_a_checkpoint_and_is_resumed() {
     assert!(g.screen_count() >= screens);
     drop(back);
 }
+
+/// `--truth-log` in a folder that does not exist is refused at start, naming the flag.
+#[test]
+fn serve_adb_refuses_a_truth_log_it_cannot_create() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("missing").join("truth.jsonl");
+    let out = Command::new(SAGE)
+        .args([
+            "sim",
+            "serve-adb",
+            "--app",
+            "sim:gen:1",
+            "--port",
+            "0",
+            "--truth-log",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--truth-log") && err.contains("truth.jsonl"),
+        "{err}"
+    );
+}

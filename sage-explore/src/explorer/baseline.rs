@@ -12,22 +12,27 @@
 //! - an event's identity is `InputEvent.get_event_str`: its kind, the state string and
 //!   the view's `view_str` (activity, the view's signature, its ancestors' and its
 //!   direct children's signatures; no bounds), so identical views are one event;
-//! - the possible events are `get_possible_input`'s, in its order; BACK goes last (DFS)
-//!   or first (BFS), and a state is "explored" when its possible events are, BACK not
-//!   counted (`UTG.is_state_explored`);
+//! - the possible events are `get_possible_input`'s of the current observation, in its
+//!   order (a touch goes where its view is now); BACK goes last (DFS) or first (BFS),
+//!   and a state is "explored" when its possible events are, BACK not counted
+//!   (`UTG.is_state_explored`);
 //! - a scroll is a drag from the view's centre to its centre: `ScrollEvent.send` tests
 //!   the directions "UP"/"DOWN"/"LEFT"/"RIGHT" while `get_possible_input` makes them in
 //!   lower case, so no branch moves the end point;
 //! - a self-loop makes the event ineffective and removes it from the graph's edges
 //!   (`UTG.add_transition`); an edge left without events stays in the graph;
 //! - navigation takes the shortest path of the own graph to a reachable foreground
-//!   state not explored and not missed; a navigation that does not arrive marks its
-//!   target missed; a missed state is dropped from the set on arrival;
+//!   state not explored and not missed, the first in the order Python iterates the set
+//!   of reachable states (a hash order keyed by the run seed, not by distance); a
+//!   navigation that does not arrive marks its target missed; a missed state is
+//!   dropped from the set on arrival;
 //! - no target: a stop intent (force-stop); the next step sees the app gone and sends
 //!   the start intent; after more than 5 restarts in a row that lead nowhere, random
 //!   mode (a random possible event instead of the stop);
-//! - outside the app but with the app in the task stack: 5 steps of exploring, then
-//!   BACK, then after 10 a stop intent.
+//! - the app's activity depth comes from the foreground task (`Observation::app_in_task`):
+//!   another app in a task of its own (an ad's store page) is depth -1, and the start
+//!   intent is sent; outside the app but with the app in the task stack: 5 steps of
+//!   exploring, then BACK, then after 10 a stop intent.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::fmt::Write as _;
@@ -688,11 +693,14 @@ impl GreedyExplorer {
             Depth::Foreground => self.memory.steps_outside = 0,
         }
         let mut rng = self.rng(s, fnv1a(&cur));
-        let mut events = self
-            .memory
-            .utg
-            .get(&cur)
-            .map(|st| st.events.clone())
+        // `current_state.get_possible_input()`: the events of this observation, so a
+        // touch goes where its view is now. One state string can cover layouts that
+        // differ (two switches, one on: which one is on is not in the set of
+        // signatures); the graph keeps the events of the state's first observation
+        // for `is_state_explored` and for the events of its edges, as DroidBot's does.
+        let mut events = s
+            .current_screen()
+            .map(|screen| droidbot_inputs(activity.as_deref(), &cur, screen))
             .unwrap_or_default();
         if let Some(r) = rng.as_mut() {
             events.shuffle(r);

@@ -915,3 +915,93 @@ fn greedy_baselines_restart_from_another_apps_task() {
         "no run opened the store: the test checks nothing"
     );
 }
+
+/// A device that checks every tap against the observation just before it.
+struct TapsOnWhatIsShown {
+    inner: sage_explore::SimDevice,
+    last: Option<sage_graph::Screen>,
+    taps: usize,
+    stale: Vec<String>,
+}
+
+impl sage_explore::Device for TapsOnWhatIsShown {
+    fn app_package(&self) -> &str {
+        sage_explore::Device::app_package(&self.inner)
+    }
+    fn screen_size(&self) -> (u32, u32) {
+        sage_explore::Device::screen_size(&self.inner)
+    }
+    fn observe(&mut self) -> Result<sage_explore::Observation, sage_explore::DeviceError> {
+        let o = sage_explore::Device::observe(&mut self.inner)?;
+        self.last = sage_graph::Screen::parse(&o.xml, "<sim>").ok();
+        Ok(o)
+    }
+    fn perform(&mut self, a: &sage_graph::Action) -> Result<(), sage_explore::DeviceError> {
+        if let (sage_graph::Action::Tap { target }, Some(screen)) = (a, &self.last) {
+            self.taps += 1;
+            let shown = screen.nodes.iter().any(|n| {
+                n.bounds == target.bounds && n.text == target.text && n.class == target.class
+            });
+            if !shown {
+                self.stale.push(format!(
+                    "{:?} {:?} {:?}",
+                    target.class, target.text, target.bounds
+                ));
+            }
+        }
+        sage_explore::Device::perform(&mut self.inner, a)
+    }
+    fn restart_app(&mut self) -> Result<(), sage_explore::DeviceError> {
+        sage_explore::Device::restart_app(&mut self.inner)
+    }
+}
+
+/// DroidBot takes a step's events from the current observation
+/// (`current_state.get_possible_input()`): a touch goes to a view that is on the screen
+/// as it is now. One state string can cover two layouts (two switches, one on: which
+/// one is on is not in the set of signatures), and touching where a view of the state's
+/// first observation had been would touch the other switch.
+#[test]
+fn greedy_baselines_touch_views_of_the_current_observation() {
+    for (n, archetype) in [
+        (3, sage_explore::Archetype::Onboarding),
+        (5, sage_explore::Archetype::Utility),
+    ] {
+        let app = Arc::new(sage_explore::generate_as(n, 400, archetype).unwrap());
+        for policy in [Policy::DfsGreedy, Policy::BfsGreedy] {
+            let mut dev = TapsOnWhatIsShown {
+                inner: sage_explore::SimDevice::shared(Arc::clone(&app), 1),
+                last: None,
+                taps: 0,
+                stale: Vec::new(),
+            };
+            let size = sage_explore::Device::screen_size(&dev);
+            let mut explorer = sage_explore::Explorer::new(
+                policy,
+                1,
+                &app.package,
+                sage_explore::RunConfig::with_budget(600),
+                sage_explore::Budgets::default(),
+                Box::new(sage_explore::HeuristicAnnotator),
+                sage_graph::ScreenDeduper::new(
+                    sage_graph::DedupConfig::default(),
+                    Box::new(sage_graph::AlwaysSame),
+                ),
+                size,
+            )
+            .unwrap();
+            while explorer.step(&mut dev).unwrap() {}
+            assert!(dev.taps > 200, "app {n} {policy:?}: {} taps", dev.taps);
+            // Navigation replays an edge's event as the graph recorded it (DroidBot's
+            // `get_navigation_steps` does too), which could be stale; on these runs none
+            // is, and the events of a state's first observation gave 1 and 6 here.
+            assert!(
+                dev.stale.is_empty(),
+                "app {n} {policy:?}: {} of {} taps on views not shown: {:?}",
+                dev.stale.len(),
+                dev.taps,
+                &dev.stale[..dev.stale.len().min(5)]
+            );
+        }
+    }
+}
