@@ -23,9 +23,10 @@
 # ~/.cache/sage/droidbot-venv). Not part of the default test command.
 set -euo pipefail
 
-usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 [ $# -ge 1 ] || usage 2
 case "$1" in -h|--help) usage 0 ;; esac
+[ -d "$1" ] || { echo "error: $1: no such folder (DROIDBOT_DIR, a checkout of honeynet/droidbot)" >&2; exit 2; }
 DROIDBOT=$(cd "$1" && pwd); shift
 [ -f "$DROIDBOT/droidbot/input_policy.py" ] || {
   echo "error: $DROIDBOT/droidbot/input_policy.py not found: DROIDBOT_DIR must be a checkout of honeynet/droidbot" >&2
