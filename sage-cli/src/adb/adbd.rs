@@ -488,9 +488,11 @@ impl<D: ShellDevice> Shell<D> {
             "ACTIVITY MANAGER ACTIVITIES (dumpsys activity activities)\n\
              Display #0 (activities from top to bottom):\n",
         );
+        let app = self.device.package();
         for (k, task) in tasks.iter().enumerate() {
-            let id = 17 + k;
             let owner = task.last().map_or("", |(p, _)| p.as_str());
+            // Task ids stay with their task: the app's is 17 whatever is above it.
+            let id = if owner == app { 17 } else { 18 + k };
             let _ = writeln!(
                 out,
                 "  * Task{{4c3b2a{k} #{id} type=standard A=10123:{owner} U=0 visible={} sz={}}}",
