@@ -394,3 +394,115 @@ fn serve_adb_refuses_a_truth_log_it_cannot_create() {
         "{err}"
     );
 }
+
+/// Runs `cmd` on a served device over the ADB transport protocol, as a host does.
+fn transport_shell(sock: &mut std::net::TcpStream, local: u32, cmd: &str) -> String {
+    use sage_cli::adb::protocol::{A_CLSE, A_OKAY, A_OPEN, A_WRTE, Message};
+    Message::new(A_OPEN, local, 0, format!("shell:{cmd}\0").into_bytes())
+        .write_to(sock)
+        .unwrap();
+    let mut out = Vec::new();
+    loop {
+        let m = Message::read_from(sock, false).unwrap();
+        match m.command {
+            A_WRTE => {
+                out.extend_from_slice(&m.data);
+                Message::new(A_OKAY, local, m.arg0, Vec::new())
+                    .write_to(sock)
+                    .unwrap();
+            }
+            A_CLSE => return String::from_utf8_lossy(&out).into_owned(),
+            _ => {}
+        }
+    }
+}
+
+/// `sage sim serve-adb --truth-log`: DroidBot's commands (a touch as `input touchscreen
+/// swipe`, the start intent without `-n`) drive the served app, and every dump writes
+/// the simulator's truth, the commands that acted before it counted.
+#[test]
+fn serve_adb_writes_the_truth_of_every_dump_a_tool_takes() {
+    use sage_cli::adb::protocol::{A_CNXN, A_VERSION, Message};
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("truth.jsonl");
+    let mut child = Command::new(SAGE)
+        .args([
+            "sim",
+            "serve-adb",
+            "--app",
+            "sim:gen:2",
+            "--port",
+            "0",
+            "--seed",
+            "1",
+            "--truth-log",
+        ])
+        .arg(&log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    let port = v["port"].as_u64().unwrap() as u16;
+    let (pkg, act) = (
+        v["package"].as_str().unwrap(),
+        v["activity"].as_str().unwrap(),
+    );
+    let mut sock = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+    sock.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+        .unwrap();
+    Message::new(A_CNXN, A_VERSION, 4096, b"host::\0".to_vec())
+        .write_to(&mut sock)
+        .unwrap();
+    assert_eq!(
+        Message::read_from(&mut sock, false).unwrap().command,
+        A_CNXN
+    );
+    let mut local = 0;
+    let mut sh = |cmd: &str| {
+        local += 1;
+        transport_shell(&mut sock, local, cmd)
+    };
+    sh("uiautomator dump /sdcard/window_dump.xml");
+    let started = sh(&format!("am start {pkg}/{act}"));
+    assert!(started.contains("Starting"), "{started}");
+    let dump = sh("uiautomator dump /dev/tty");
+    // Touch the first clickable view, as DroidBot does (a 200 ms press).
+    let screen = sage_graph::Screen::parse(
+        dump.split("UI hierchary dumped").next().unwrap(),
+        "<served>",
+    )
+    .unwrap();
+    let n = screen.nodes.iter().find(|n| n.flags.clickable).unwrap();
+    let c = n.bounds.center();
+    sh(&format!(
+        "input touchscreen swipe {} {} {} {} 200",
+        c.x, c.y, c.x, c.y
+    ));
+    sh("uiautomator dump /sdcard/window_dump.xml");
+    drop(sock);
+    let _ = child.kill();
+    let _ = child.wait();
+    let rows: Vec<serde_json::Value> = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    assert_eq!(rows[0]["screen"], "launcher");
+    assert_eq!(rows[0]["actions"], 0);
+    assert_eq!(rows[1]["actions"], 1);
+    assert_eq!(rows[2]["actions"], 2);
+    assert_ne!(
+        rows[1]["screen"], "launcher",
+        "the start intent started the app"
+    );
+    assert_ne!(
+        rows[1]["screen"], rows[2]["screen"],
+        "the touch went through: {rows:?}"
+    );
+}
