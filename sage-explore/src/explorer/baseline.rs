@@ -624,12 +624,12 @@ impl GreedyExplorer {
         }
         if s.current_screen().is_none() {
             self.memory.last = None;
-            let why = if s.steps() == 0 {
-                "start"
-            } else {
-                "no usable dump"
-            };
-            return Ok(s.restart(dev, why)?.is_some());
+            if s.steps() == 0 {
+                // `InputPolicy.start`: a run's first event is `KillAppEvent` (the stop
+                // intent, then HOME); the next step finds the app gone and starts it.
+                return Ok(s.kill_app(dev, "KillAppEvent")?.is_some());
+            }
+            return Ok(s.restart(dev, "no usable dump")?.is_some());
         }
         let activity = s.current_activity().map(str::to_string);
         let Some((cur, new)) = self.state_of(s, activity.as_deref()) else {

@@ -1225,10 +1225,35 @@ impl Session {
         dev: &mut dyn Device,
         reason: &str,
     ) -> ExploreResult<Option<Landing>> {
+        self.stop_app_then(dev, reason, false)
+    }
+
+    /// DroidBot's `KillAppEvent`, the first event of every DroidBot run
+    /// (`InputPolicy.start`): the stop intent, then HOME, in one step.
+    pub fn kill_app(
+        &mut self,
+        dev: &mut dyn Device,
+        reason: &str,
+    ) -> ExploreResult<Option<Landing>> {
+        self.stop_app_then(dev, reason, true)
+    }
+
+    fn stop_app_then(
+        &mut self,
+        dev: &mut dyn Device,
+        reason: &str,
+        home: bool,
+    ) -> ExploreResult<Option<Landing>> {
         if self.remaining() == 0 {
             return Ok(None);
         }
-        let result = dev.stop_app();
+        let result = dev.stop_app().and_then(|()| {
+            if home {
+                dev.perform(&Action::Home)
+            } else {
+                Ok(())
+            }
+        });
         self.state.stats.steps += 1;
         self.state.stats.restarts += 1;
         self.left_by = None;

@@ -1005,3 +1005,34 @@ fn greedy_baselines_touch_views_of_the_current_observation() {
         }
     }
 }
+
+/// `InputPolicy.start`: a DroidBot run's first event is `KillAppEvent` (the stop intent,
+/// then HOME), one event of the budget; the next event finds the app gone and starts it.
+#[test]
+fn greedy_baselines_start_with_droidbots_kill_app_event() {
+    let a =
+        Arc::new(sage_explore::generate_as(4, 120, sage_explore::Archetype::LoginFirst).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    for policy in [Policy::DfsGreedy, Policy::BfsGreedy] {
+        let out = dir.path().join(format!("{policy:?}"));
+        run(&a, policy, 5, FaultConfig::none(), Some(&out));
+        let events: Vec<serde_json::Value> = std::fs::read_to_string(out.join(files::EVENTS))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let first: Vec<&serde_json::Value> = events.iter().filter(|e| e["step"] == 1).collect();
+        assert_eq!(first[0]["kind"], "restart", "{first:?}");
+        assert_eq!(first[0]["reason"], "stop: KillAppEvent", "{first:?}");
+        let seen = first.iter().find(|e| e["kind"] == "observe").unwrap();
+        assert!(
+            seen["package"].as_str().unwrap().contains("launcher"),
+            "after the stop and HOME the launcher is shown: {seen}"
+        );
+        let second = events
+            .iter()
+            .find(|e| e["step"] == 2 && e["kind"] == "act")
+            .unwrap();
+        assert_eq!(second["action"]["kind"], "launch", "{second}");
+    }
+}
