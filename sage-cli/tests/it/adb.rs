@@ -74,6 +74,8 @@ struct Served {
     child: Child,
     serial: String,
     package: String,
+    /// The JSON line `sage sim serve-adb` printed on start.
+    line: serde_json::Value,
 }
 
 impl Served {
@@ -82,6 +84,10 @@ impl Served {
     }
 
     fn start_on(app: &str, seed: u64, port: u16) -> Self {
+        Self::start_with(app, seed, port, &[])
+    }
+
+    fn start_with(app: &str, seed: u64, port: u16, extra: &[&std::ffi::OsStr]) -> Self {
         let mut child = Command::new(SAGE)
             .args([
                 "sim",
@@ -93,6 +99,7 @@ impl Served {
                 "--seed",
                 &seed.to_string(),
             ])
+            .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -107,6 +114,7 @@ impl Served {
             child,
             serial: v["serial"].as_str().unwrap().to_string(),
             package: v["package"].as_str().unwrap().to_string(),
+            line: v,
         }
     }
 }
@@ -425,28 +433,13 @@ fn serve_adb_writes_the_truth_of_every_dump_a_tool_takes() {
     use sage_cli::adb::protocol::{A_CNXN, A_VERSION, Message};
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("truth.jsonl");
-    let mut child = Command::new(SAGE)
-        .args([
-            "sim",
-            "serve-adb",
-            "--app",
-            "sim:gen:2",
-            "--port",
-            "0",
-            "--seed",
-            "1",
-            "--truth-log",
-        ])
-        .arg(&log)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    let served = Served::start_with(
+        "sim:gen:2",
+        1,
+        0,
+        &["--truth-log".as_ref(), log.as_os_str()],
+    );
+    let v = served.line.clone();
     let port = v["port"].as_u64().unwrap() as u16;
     let (pkg, act) = (
         v["package"].as_str().unwrap(),
@@ -485,8 +478,7 @@ fn serve_adb_writes_the_truth_of_every_dump_a_tool_takes() {
     ));
     sh("uiautomator dump /sdcard/window_dump.xml");
     drop(sock);
-    let _ = child.kill();
-    let _ = child.wait();
+    drop(served);
     let rows: Vec<serde_json::Value> = std::fs::read_to_string(&log)
         .unwrap()
         .lines()

@@ -889,11 +889,7 @@ fn greedy_baselines_restart_from_another_apps_task() {
     for policy in [Policy::DfsGreedy, Policy::BfsGreedy] {
         let out = dir.path().join(format!("{policy:?}"));
         run(&a, policy, 300, FaultConfig::none(), Some(&out));
-        let events: Vec<serde_json::Value> = std::fs::read_to_string(out.join(files::EVENTS))
-            .unwrap()
-            .lines()
-            .map(|l| serde_json::from_str(l).unwrap())
-            .collect();
+        let events = run_events(&out);
         for (i, e) in events.iter().enumerate() {
             if e["kind"] != "observe" || e["package"] != "com.android.vending" {
                 continue;
@@ -1016,11 +1012,7 @@ fn greedy_baselines_start_with_droidbots_kill_app_event() {
     for policy in [Policy::DfsGreedy, Policy::BfsGreedy] {
         let out = dir.path().join(format!("{policy:?}"));
         run(&a, policy, 5, FaultConfig::none(), Some(&out));
-        let events: Vec<serde_json::Value> = std::fs::read_to_string(out.join(files::EVENTS))
-            .unwrap()
-            .lines()
-            .map(|l| serde_json::from_str(l).unwrap())
-            .collect();
+        let events = run_events(&out);
         let first: Vec<&serde_json::Value> = events.iter().filter(|e| e["step"] == 1).collect();
         assert_eq!(first[0]["kind"], "restart", "{first:?}");
         assert_eq!(first[0]["reason"], "stop: KillAppEvent", "{first:?}");
@@ -1035,4 +1027,13 @@ fn greedy_baselines_start_with_droidbots_kill_app_event() {
             .unwrap();
         assert_eq!(second["action"]["kind"], "launch", "{second}");
     }
+}
+
+/// The events of a run folder, one JSON value per line of `events.jsonl`.
+fn run_events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join(files::EVENTS))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
