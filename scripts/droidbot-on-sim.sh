@@ -69,7 +69,7 @@ printf 'app\tarchetype\tseed\tpolicy\twho\t%s\n' "$(echo "$MARKS" | tr , '\t')" 
 for N in $(seq "$FIRST" $((FIRST + APPS - 1))); do
   A=${ARCHS[$(( (N - 1) % 6 ))]}
   APP=$OUT/app$N.json
-  [ -f "$APP" ] || "$SAGE" sim generate --seed "$N" --screens "$SCREENS" --archetype "$A" --out "$APP" > /dev/null
+  "$SAGE" sim generate --seed "$N" --screens "$SCREENS" --archetype "$A" --out "$APP" > /dev/null
   for SEED in $(echo "$SEEDS" | tr , ' '); do
     for POL in dfs bfs; do
       TAG=app$N-seed$SEED-$POL

@@ -19,6 +19,7 @@ Usage (scripts/droidbot-on-sim.sh runs it):
   python3 droidbot_on_sim.py --droidbot DIR --port P --package PKG --activity ACT \
       --policy dfs_greedy --events 600 --truth-log FILE --marks 50,100,200,300,600 --result OUT.json
 It writes one JSON line to --result: the truth screens visited after each mark of DroidBot events.
+For debugging a run, --dumps DIR keeps every dump and --trace FILE every shell command.
 """
 
 import argparse

@@ -936,26 +936,25 @@ fn mark(r: &SimRunReport, step: u64) -> Mark {
 /// curves (the last step of the run is added when it is not one of them).
 pub const CURVE_MARKS: [u64; 5] = [50, 100, 200, 300, 600];
 
-/// Mean truth screens of `rs` at each of `marks`.
-fn mean_curve(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
+/// Mean of `field` of the runs' coverage ([`mark`]) at each of `marks`.
+fn mean_at(rs: &[&SimRunReport], marks: &[u64], field: fn(&Mark) -> u64) -> Vec<(u64, f64)> {
     marks
         .iter()
         .map(|m| {
-            let sum: u64 = rs.iter().map(|r| mark(r, *m).truth_visited).sum();
+            let sum: u64 = rs.iter().map(|r| field(&mark(r, *m))).sum();
             (*m, sum as f64 / rs.len().max(1) as f64)
         })
         .collect()
 }
 
+/// Mean truth screens of `rs` at each of `marks`.
+fn mean_curve(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
+    mean_at(rs, marks, |k| k.truth_visited)
+}
+
 /// Mean DroidBot content-free state strings of `rs` at each of `marks`.
 fn mean_structures(rs: &[&SimRunReport], marks: &[u64]) -> Vec<(u64, f64)> {
-    marks
-        .iter()
-        .map(|m| {
-            let sum: u64 = rs.iter().map(|r| mark(r, *m).droidbot_structures).sum();
-            (*m, sum as f64 / rs.len().max(1) as f64)
-        })
-        .collect()
+    mean_at(rs, marks, |k| k.droidbot_structures)
 }
 
 /// Mean steps per purpose of `rs`, in [`StepPurpose::ALL`] order.

@@ -143,8 +143,8 @@ impl Ran {
     }
 }
 
-fn int(w: Option<&String>) -> Option<i32> {
-    w?.parse().ok()
+fn int(w: Option<&impl AsRef<str>>) -> Option<i32> {
+    w?.as_ref().parse().ok()
 }
 
 impl<D: ShellDevice> Shell<D> {
@@ -242,8 +242,6 @@ impl<D: ShellDevice> Shell<D> {
         if w.first() == Some(&"input") && w.get(1).is_some_and(|s| INPUT_SOURCES.contains(s)) {
             w.remove(1);
         }
-        let words: Vec<String> = w.iter().map(|s| (*s).to_string()).collect();
-        let words = words.as_slice();
         match w.as_slice() {
             [] => Ran::ok(Vec::new()),
             ["echo", rest @ ..] => Ran::ok(format!("{}\n", rest.join(" "))),
@@ -313,7 +311,7 @@ impl<D: ShellDevice> Shell<D> {
                     _ => Ran::fail("No activity found\n"),
                 }
             }
-            ["input", "tap", ..] => match (int(words.get(2)), int(words.get(3))) {
+            ["input", "tap", ..] => match (int(w.get(2)), int(w.get(3))) {
                 (Some(x), Some(y)) => {
                     let r = self.device.tap(x, y);
                     self.acted(r, "input tap")
@@ -321,7 +319,7 @@ impl<D: ShellDevice> Shell<D> {
                 _ => Ran::fail("Error: Invalid arguments for command: tap\n"),
             },
             ["input", "swipe", ..] => {
-                let n: Vec<Option<i32>> = words[2..].iter().map(|s| s.parse().ok()).collect();
+                let n: Vec<Option<i32>> = w[2..].iter().map(|s| s.parse().ok()).collect();
                 match n.as_slice() {
                     [Some(x1), Some(y1), Some(x2), Some(y2), rest @ ..] => {
                         let ms = rest.first().copied().flatten().unwrap_or(300);
