@@ -14,16 +14,19 @@
 # UtgGreedySearchPolicy (dfs_greedy and bfs_greedy) on it for STEPS events through
 # scripts/droidbot_on_sim.py (PYTHONHASHSEED=SEED: DroidBot's Python iterates sets of
 # state strings in the order of their salted hashes), and runs `sage explore --policy
-# dfs-greedy|bfs-greedy --seed SEED` on the same app. It prints one row per app, seed
-# and policy (truth screens after 50, 100, 200, 300 and STEPS events) and a summary,
-# and writes rows.tsv to the output folder.
+# dfs-greedy|bfs-greedy --seed SEED` on the same app (whose set order is CPython's
+# under PYTHONHASHSEED=SEED; exact for CPython 3.11 or later, whose string hash is
+# SipHash-1-3). It prints one row per app, seed
+# and policy (truth screens after 50, 100, 200, 300 and STEPS events, and how many
+# events the two runs agree on: the same state before each event) and a summary, and
+# writes rows.tsv to the output folder.
 #
 # DroidBot needs networkx only (the policy, graph, state and event code); it is
 # installed once into a cached virtual environment ($SAGE_CACHE, default
 # ~/.cache/sage/droidbot-venv). Not part of the default test command.
 set -euo pipefail
 
-usage() { sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 [ $# -ge 1 ] || usage 2
 case "$1" in -h|--help) usage 0 ;; esac
 [ -d "$1" ] || { echo "error: $1: no such folder (DROIDBOT_DIR, a checkout of honeynet/droidbot)" >&2; exit 2; }
@@ -64,7 +67,7 @@ OUT=$(cd "$OUT" && pwd)
 ARCHS=(tabs drawer onboarding login-first utility webview)
 MARKS="50,100,200,300,$STEPS"
 ROWS=$OUT/rows.tsv
-printf 'app\tarchetype\tseed\tpolicy\twho\t%s\n' "$(echo "$MARKS" | tr , '\t')" > "$ROWS"
+printf 'app\tarchetype\tseed\tpolicy\twho\t%s\tagree\n' "$(echo "$MARKS" | tr , '\t')" > "$ROWS"
 
 for N in $(seq "$FIRST" $((FIRST + APPS - 1))); do
   A=${ARCHS[$(( (N - 1) % 6 ))]}
@@ -86,7 +89,7 @@ for N in $(seq "$FIRST" $((FIRST + APPS - 1))); do
       "$SAGE" explore --app "sim:$APP" --policy "$POL-greedy" --steps "$STEPS" --seed "$SEED" --json \
         --out "$OUT/$TAG.sage" > "$OUT/$TAG.sage.json" 2> /dev/null
       python3 - "$OUT/$TAG" "$N" "$A" "$SEED" "$POL" "$MARKS" >> "$ROWS" <<'PY'
-import json, sys
+import json, re, sys
 tag, n, arch, seed, pol, marks = sys.argv[1:]
 marks = [int(m) for m in marks.split(",")]
 db = json.load(open(tag + ".droidbot.json"))
@@ -103,8 +106,28 @@ for line in open(tag + ".sage/events.jsonl"):
         for m in marks:
             if e["step"] <= m:
                 ours[m] = len(seen)
-print("\t".join([n, arch, seed, pol, "droidbot"] + [str(at[m]) for m in marks]))
-print("\t".join([n, arch, seed, pol, "sage"] + [str(ours.get(m, len(seen))) for m in marks]))
+# How many events the two runs agree on: DroidBot's log names the state each event
+# was chosen in ("Action: ...(state=S, ..."; none for start and stop intents), sage's
+# events.jsonl the state before each step (`droidbot` records); both are DroidBot's
+# state strings.
+theirs = []
+for line in open(tag + ".droidbot.log"):
+    if line.startswith("Action:"):
+        m = re.search(r"state=([0-9a-f]{32})", line)
+        theirs.append(m.group(1) if m else None)
+before = {}
+for line in open(tag + ".sage/events.jsonl"):
+    e = json.loads(line)
+    if e["kind"] == "droidbot":
+        before[e["step"]] = e["state"]
+agree = len(theirs)
+for k, s in enumerate(theirs):
+    o = before.get(k)  # event k + 1 was chosen after step k
+    if s is not None and o is not None and s != o:
+        agree = k
+        break
+print("\t".join([n, arch, seed, pol, "droidbot"] + [str(at[m]) for m in marks] + [str(agree)]))
+print("\t".join([n, arch, seed, pol, "sage"] + [str(ours.get(m, len(seen))) for m in marks] + [str(agree)]))
 PY
       tail -2 "$ROWS" | tr '\t' ' ' >&2
     done
@@ -120,5 +143,8 @@ for pol in ("dfs", "bfs"):
     for who in ("droidbot", "sage"):
         v = [int(r[last]) for r in rows if r["policy"] == pol and r["who"] == who]
         print(f"  {pol}-greedy  {who:9} mean {statistics.mean(v):6.1f}  min {min(v):3}  below 25: {sum(x < 25 for x in v)} of {len(v)}")
+runs = [r for r in rows if r["who"] == "sage"]
+same = sum(int(r["agree"]) >= int(last) for r in runs)
+print(f"runs that agree with DroidBot's event for event to the end: {same} of {len(runs)}")
 print(f"rows: {sys.argv[1]}")
 PY

@@ -19,7 +19,8 @@ Usage (scripts/droidbot-on-sim.sh runs it):
   python3 droidbot_on_sim.py --droidbot DIR --port P --package PKG --activity ACT \
       --policy dfs_greedy --events 600 --truth-log FILE --marks 50,100,200,300,600 --result OUT.json
 It writes one JSON line to --result: the truth screens visited after each mark of DroidBot events.
-For debugging a run, --dumps DIR keeps every dump and --trace FILE every shell command.
+For debugging a run, --dumps DIR keeps every dump, --trace FILE every shell command and
+--states FILE every state DroidBot computes (its state string and the raw string hashed).
 """
 
 import argparse
@@ -156,6 +157,8 @@ def main():
     ap.add_argument("--result", required=True, help="where the JSON result goes")
     ap.add_argument("--dumps", help="a folder to keep every dump in (NNNNN.xml)")
     ap.add_argument("--trace", type=argparse.FileType("w"), help="write every shell command here")
+    ap.add_argument("--states", type=argparse.FileType("w"),
+                    help="write every state DroidBot computes here (JSON lines: state_str, raw)")
     args = ap.parse_args()
 
     sys.path.insert(0, args.droidbot)
@@ -204,6 +207,13 @@ def main():
                 with open("%s/%05d.xml" % (args.dumps, self.dumps), "w") as f:
                     f.write(xml)
             return views_from_dump(xml)
+
+        def get_current_state(self):
+            state = super().get_current_state()
+            if args.states and state is not None:
+                raw = state._DeviceState__get_state_str_raw()
+                args.states.write(json.dumps({"state_str": state.state_str, "raw": raw}) + "\n")
+            return state
 
     SimulatedDevice.dumps = 0
     device = SimulatedDevice(device_serial=serial, is_emulator=False, output_dir=None)

@@ -6,9 +6,10 @@
 //! `droidbot/input_policy.py`, `droidbot/device_state.py`, `droidbot/utg.py` and
 //! `droidbot/input_event.py`, quirks included; docs/explorer.md has the table that maps
 //! each behaviour to its DroidBot function. In short:
-//! - a state is `DeviceState.state_str`: the foreground activity plus the sorted set of
-//!   view signatures (class, resource-id, text up to 50 characters, enabled / checked /
-//!   selected), hashed;
+//! - a state is `DeviceState.state_str`: the md5 of the foreground activity
+//!   (`package/activity`) plus the sorted set of view signatures (class, resource-id,
+//!   text up to 50 characters, enabled / checked / selected; `None` for an empty one),
+//!   the very string DroidBot computes for the same dump;
 //! - an event's identity is `InputEvent.get_event_str`: its kind, the state string and
 //!   the view's `view_str` (activity, the view's signature, its ancestors' and its
 //!   direct children's signatures; no bounds), so identical views are one event;
@@ -21,11 +22,15 @@
 //!   lower case, so no branch moves the end point;
 //! - a self-loop makes the event ineffective and removes it from the graph's edges
 //!   (`UTG.add_transition`); an edge left without events stays in the graph;
-//! - navigation takes the shortest path of the own graph to a reachable foreground
-//!   state not explored and not missed, the first in the order Python iterates the set
-//!   of reachable states (a hash order keyed by the run seed, not by distance); a
-//!   navigation that does not arrive marks its target missed; a missed state is
-//!   dropped from the set on arrival;
+//! - navigation takes the shortest path of the own graph (networkx's bidirectional
+//!   search, ties broken as it breaks them) to a reachable foreground state not
+//!   explored and not missed, the first in the order CPython iterates the set of
+//!   reachable states under `PYTHONHASHSEED` = the run seed ([`super::pyset`]; not by
+//!   distance); a navigation that does not arrive marks its target missed, and so does
+//!   a target whose path runs through an edge without events (DroidBot's exception and
+//!   retry); a missed state is dropped from the set on arrival;
+//! - a set-text event touches its view, then sets the text (`SetTextEvent.send`): two
+//!   device actions in one event;
 //! - no target: a stop intent (force-stop); the next step sees the app gone and sends
 //!   the start intent; after more than 5 restarts in a row that lead nowhere, random
 //!   mode (a random possible event instead of the stop);
@@ -44,6 +49,7 @@ use sage_graph::{Action, Node, Screen, Target};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::{actionable, editable, fnv1a};
+use super::pyset::{PyStrHash, set_order};
 use super::session::{Event, Here, Session};
 use crate::device::Device;
 use crate::error::ExploreResult;
@@ -60,19 +66,22 @@ pub enum SearchOrder {
 
 /// `DeviceState.__get_view_signature`: `[class]C[resource_id]R[text]T[enabled,checked,
 /// selected]`, a text longer than 50 characters counting as `None`.
-fn view_signature(n: &sage_graph::Node) -> String {
+fn view_signature<'a>(n: &'a sage_graph::Node) -> String {
     let f = &n.flags;
+    // DroidBot's view dicts hold `None` for an attribute the dump leaves empty, and
+    // `__safe_dict_get` turns it into the string "None".
+    let or_none = |v: &'a str| if v.is_empty() { "None" } else { v };
     let text = if n.text.chars().count() > 50 {
         "None"
     } else {
-        n.text.as_str()
+        or_none(&n.text)
     };
     let mut sig = String::with_capacity(64);
     let _ = write!(
         sig,
         "[class]{}[resource_id]{}[text]{}[{},{},{}]",
-        n.class,
-        n.resource_id,
+        or_none(&n.class),
+        or_none(&n.resource_id),
         text,
         if f.enabled { "enabled" } else { "" },
         if f.checked { "checked" } else { "" },
@@ -81,10 +90,12 @@ fn view_signature(n: &sage_graph::Node) -> String {
     sig
 }
 
-/// DroidBot's state key (`DeviceState.__get_state_str`): the foreground activity plus
-/// the sorted set of view signatures `[class]C[resource_id]R[text]T[enabled,checked,
-/// selected]`, texts longer than 50 characters counting as `None`; hashed (DroidBot
-/// takes the md5 of the same string).
+/// DroidBot's state string (`DeviceState.__get_state_str`): the md5 hex digest of the
+/// foreground activity followed by the sorted set of view signatures
+/// `[class]C[resource_id]R[text]T[enabled,checked,selected]` in braces, an empty
+/// attribute and a text longer than 50 characters counting as `None`. With the
+/// activity as DroidBot reads it ([`droidbot_foreground`]) it is DroidBot's own
+/// `state_str` of the same dump.
 pub fn droidbot_state_key(activity: Option<&str>, screen: &Screen) -> String {
     let sigs: BTreeSet<String> = screen.nodes.iter().map(view_signature).collect();
     let mut s = String::from(activity.unwrap_or("None"));
@@ -96,13 +107,35 @@ pub fn droidbot_state_key(activity: Option<&str>, screen: &Screen) -> String {
         s.push_str(sig);
     }
     s.push('}');
-    format!("{:016x}", fnv1a(&s))
+    md5_hex(&s)
+}
+
+/// The md5 hex digest DroidBot's `hashlib.md5(...).hexdigest()` gives.
+fn md5_hex(s: &str) -> String {
+    use md5::{Digest, Md5};
+    let mut out = String::with_capacity(32);
+    for b in Md5::digest(s.as_bytes()) {
+        let _ = write!(out, "{b:02x}");
+    }
+    out
+}
+
+/// The foreground activity as DroidBot's `Device.get_top_activity_name` reads it from
+/// `dumpsys activity activities`: the component of the top activity record,
+/// `package/activity`.
+pub fn droidbot_foreground(package: Option<&str>, activity: Option<&str>) -> Option<String> {
+    let activity = activity?;
+    Some(match package {
+        Some(p) if !p.is_empty() && !activity.contains('/') => format!("{p}/{activity}"),
+        _ => activity.to_string(),
+    })
 }
 
 /// DroidBot's `DeviceState.__get_view_str` of node `i`: the activity, the node's
 /// signature, its ancestors' signatures from the root, and its direct children's
 /// signatures sorted (`get_all_children` drops its `set.union` result, so only direct
-/// children count); hashed. No bounds: identical views in one state are one view.
+/// children count); its md5 hex digest, as DroidBot's. No bounds: identical views in
+/// one state are one view.
 pub fn droidbot_view_str(activity: Option<&str>, screen: &Screen, i: usize) -> String {
     let Some(n) = screen.nodes.get(i) else {
         return String::new();
@@ -131,7 +164,7 @@ pub fn droidbot_view_str(activity: Option<&str>, screen: &Screen, i: usize) -> S
         parents.join("//"),
         children.join("||")
     );
-    format!("{:016x}", fnv1a(&s))
+    md5_hex(&s)
 }
 
 /// One possible input event of a state.
@@ -333,6 +366,10 @@ pub struct GreedyMemory {
     pub random_explore: bool,
     /// The last two flags of the event trace.
     pub trace: Vec<TraceFlag>,
+    /// Each state's predecessors in the order their edges into it were added
+    /// (networkx's `G.pred`, which `nx.shortest_path` walks backwards).
+    #[serde(default)]
+    pub preds: BTreeMap<String, Vec<String>>,
 }
 
 impl GreedyMemory {
@@ -359,12 +396,13 @@ pub struct GreedyExplorer {
     pub shuffle: Option<u64>,
     /// Checkpointable state.
     pub memory: GreedyMemory,
-    /// The key of the order in which DroidBot's Python iterates a set of state strings
-    /// (`nx.descendants` in `UTG.get_reachable_states`): CPython orders a set of
-    /// strings by their hashes, which a random per-process key salts
-    /// (`PYTHONHASHSEED`). Here a keyed hash of each state string, the key being the
-    /// run seed: one order per run, unrelated to how far the states are.
-    pub set_key: u64,
+    /// The `PYTHONHASHSEED` of the order in which DroidBot's Python iterates a set of
+    /// state strings (`nx.descendants` in `UTG.get_reachable_states`): CPython orders
+    /// a set of strings by their hashes, which a per-process secret salts. The run
+    /// seed, modulo 2^32 (`PYTHONHASHSEED` takes 0 to 4294967295); the order is
+    /// CPython's own ([`super::pyset`]), so a run with seed S picks DroidBot's
+    /// navigation targets under `PYTHONHASHSEED=S`.
+    pub set_key: u32,
 }
 
 /// `MAX_NUM_RESTARTS`.
@@ -375,15 +413,6 @@ const MAX_STEPS_OUTSIDE: u32 = 5;
 const MAX_STEPS_OUTSIDE_KILL: u32 = 10;
 const START_KEY: &str = "IntentEvent(intent=start)";
 const STOP_KEY: &str = "IntentEvent(intent=stop)";
-
-/// A hash of `s` salted by `key` (FNV-1a, the key mixed in and the result finalised
-/// with SplitMix64's mixer): the stand-in for CPython's salted string hash.
-fn keyed_hash(key: u64, s: &str) -> u64 {
-    let mut z = fnv1a(s) ^ key.wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
 
 /// Where the app is, as DroidBot's `get_app_activity_depth` sees it.
 enum Depth {
@@ -406,11 +435,12 @@ impl GreedyExplorer {
         }
     }
 
-    /// The same baseline whose set iteration order is keyed by `seed` (the run seed;
-    /// see [`GreedyExplorer::set_key`]).
+    /// The same baseline iterating sets as DroidBot's Python does under
+    /// `PYTHONHASHSEED` = `seed` modulo 2^32 (the run seed; see
+    /// [`GreedyExplorer::set_key`]).
     #[must_use]
     pub fn keyed(mut self, seed: u64) -> Self {
-        self.set_key = seed;
+        self.set_key = (seed & u64::from(u32::MAX)) as u32;
         self
     }
 
@@ -470,6 +500,10 @@ impl GreedyExplorer {
             p
         } else {
             st.edges.push((new.to_string(), Vec::new()));
+            m.preds
+                .entry(new.to_string())
+                .or_default()
+                .push(old.to_string());
             st.edges.len() - 1
         };
         let evs = &mut st.edges[pos].1;
@@ -502,36 +536,78 @@ impl GreedyExplorer {
         true
     }
 
-    /// Shortest path of states from `from` to `to` in the own graph (`nx.shortest_path`
-    /// over every edge, emptied ones included).
+    /// The shortest path of states from `from` to `to` in the own graph that
+    /// `nx.shortest_path` returns (over every edge, emptied ones included): networkx's
+    /// bidirectional breadth-first search (`_bidirectional_pred_succ`), which grows
+    /// the smaller of the two fringes a level at a time, successors in the order
+    /// their edges were added and predecessors likewise, and stops at the first state
+    /// both sides have met. Of several shortest paths it is that one, not the first a
+    /// forward search finds.
     ///
     /// # Complexity
-    /// O(V + E) breadth-first search.
+    /// O(V + E).
     fn state_path(&self, from: &str, to: &str) -> Option<Vec<String>> {
-        let mut prev: BTreeMap<String, String> = BTreeMap::new();
-        let mut seen = BTreeSet::from([from.to_string()]);
-        let mut queue = VecDeque::from([from.to_string()]);
-        while let Some(u) = queue.pop_front() {
-            if u == to {
-                let mut out = vec![u.clone()];
-                let mut cur = u;
-                while cur != from {
-                    cur = prev.get(&cur)?.clone();
-                    out.push(cur.clone());
+        let no_edges: Vec<String> = Vec::new();
+        let succ_of = |v: &str| -> Vec<&String> {
+            self.memory
+                .utg
+                .get(v)
+                .map(|st| st.edges.iter().map(|(t, _)| t).collect())
+                .unwrap_or_default()
+        };
+        let pred_of = |v: &str| self.memory.preds.get(v).unwrap_or(&no_edges);
+        if from == to {
+            return Some(vec![from.to_string()]);
+        }
+        // pred: towards `from`; succ: towards `to`.
+        let mut pred: BTreeMap<String, Option<String>> = BTreeMap::from([(from.to_string(), None)]);
+        let mut succ: BTreeMap<String, Option<String>> = BTreeMap::from([(to.to_string(), None)]);
+        let mut forward = vec![from.to_string()];
+        let mut reverse = vec![to.to_string()];
+        let mut meet = None;
+        'search: while !forward.is_empty() && !reverse.is_empty() {
+            if forward.len() <= reverse.len() {
+                for v in std::mem::take(&mut forward) {
+                    for w in succ_of(&v) {
+                        if !pred.contains_key(w) {
+                            forward.push(w.clone());
+                            pred.insert(w.clone(), Some(v.clone()));
+                        }
+                        if succ.contains_key(w) {
+                            meet = Some(w.clone());
+                            break 'search;
+                        }
+                    }
                 }
-                out.reverse();
-                return Some(out);
-            }
-            if let Some(st) = self.memory.utg.get(&u) {
-                for (v, _) in &st.edges {
-                    if seen.insert(v.clone()) {
-                        prev.insert(v.clone(), u.clone());
-                        queue.push_back(v.clone());
+            } else {
+                for v in std::mem::take(&mut reverse) {
+                    for w in pred_of(&v) {
+                        if !succ.contains_key(w) {
+                            succ.insert(w.clone(), Some(v.clone()));
+                            reverse.push(w.clone());
+                        }
+                        if pred.contains_key(w) {
+                            meet = Some(w.clone());
+                            break 'search;
+                        }
                     }
                 }
             }
         }
-        None
+        let meet = meet?;
+        let mut path = Vec::new();
+        let mut w = Some(meet.clone());
+        while let Some(x) = w {
+            w = pred.get(&x).cloned().flatten();
+            path.push(x);
+        }
+        path.reverse();
+        let mut w = succ.get(&meet).cloned().flatten();
+        while let Some(x) = w {
+            w = succ.get(&x).cloned().flatten();
+            path.push(x);
+        }
+        Some(path)
     }
 
     /// `UTG.get_navigation_steps`: (state, event string, move) along the shortest
@@ -559,8 +635,10 @@ impl GreedyExplorer {
     }
 
     /// `UTG.get_reachable_states`: the states reachable in the own graph, in the order
-    /// DroidBot's Python iterates the set `nx.descendants` returns (by a keyed hash of
-    /// the state string, [`GreedyExplorer::set_key`]), not by distance.
+    /// DroidBot's Python iterates the set `nx.descendants` returns: the set built from
+    /// `nx.bfs_edges` (breadth first, successors in the order their edges were added),
+    /// iterated in CPython's slot order under `PYTHONHASHSEED` =
+    /// [`GreedyExplorer::set_key`] ([`super::pyset`]); not by distance.
     fn reachable(&self, from: &str) -> Vec<String> {
         let mut seen = BTreeSet::from([from.to_string()]);
         let mut queue = VecDeque::from([from.to_string()]);
@@ -575,8 +653,8 @@ impl GreedyExplorer {
                 }
             }
         }
-        out.sort_by_cached_key(|s| keyed_hash(self.set_key, s));
-        out
+        let order = set_order(PyStrHash::from_seed(self.set_key), &out);
+        order.into_iter().map(|k| out[k].clone()).collect()
     }
 
     /// `UtgGreedySearchPolicy.__get_nav_target`.
@@ -603,12 +681,23 @@ impl GreedyExplorer {
             if !fg || self.memory.missed.contains(&st) || self.explored(&st) {
                 continue;
             }
-            // DroidBot's `len(None)` raises here and the step is retried; a target
-            // without a usable path is passed over instead.
-            if let Some(p) = self.navigation_steps(cur, &st, rng) {
-                if !p.is_empty() {
+            match self.navigation_steps(cur, &st, rng) {
+                Some(p) if !p.is_empty() => {
                     self.memory.nav_target = Some((st.clone(), p.len()));
                     return Some(st);
+                }
+                Some(_) => {}
+                None => {
+                    // A path through an edge whose events are all gone: DroidBot's
+                    // `len(None)` raises with this state as `__nav_target`, no event is
+                    // sent, and `InputPolicy.start` asks again from the same state; the
+                    // first branch above then marks the state missed (the trace still
+                    // ends with a navigation) and the search goes on. With a trace that
+                    // does not end with a navigation DroidBot would ask again forever;
+                    // the state is passed over then.
+                    if self.memory.trace_ends(&[TraceFlag::Navigate]) {
+                        self.memory.missed.insert(st);
+                    }
                 }
             }
         }
@@ -631,7 +720,8 @@ impl GreedyExplorer {
             }
             return Ok(s.restart(dev, "no usable dump")?.is_some());
         }
-        let activity = s.current_activity().map(str::to_string);
+        // DroidBot's `foreground_activity`: `package/activity`.
+        let activity = droidbot_foreground(s.current_package(), s.current_activity());
         let Some((cur, new)) = self.state_of(s, activity.as_deref()) else {
             return Ok(s.restart(dev, "no usable dump")?.is_some());
         };
@@ -751,7 +841,11 @@ impl GreedyExplorer {
                 } else {
                     "explore"
                 };
-                s.act(dev, &action, None, purpose)?
+                if matches!(action, Action::TypeText { .. }) {
+                    s.act(&mut TouchFirst(dev), &action, None, purpose)?
+                } else {
+                    s.act(dev, &action, None, purpose)?
+                }
             }
             GreedyMove::Start => {
                 let package = s.app_package().to_string();
@@ -764,6 +858,42 @@ impl GreedyExplorer {
             GreedyMove::Stop => s.stop_app(dev, "no exploration target")?,
         };
         Ok(landed.is_some())
+    }
+}
+
+/// DroidBot's `SetTextEvent.send`: a touch on the view, then the text through the
+/// IME: two device actions in one event (one step). The device, with a type action
+/// sent as a tap on its target followed by the type action.
+struct TouchFirst<'a>(&'a mut dyn Device);
+
+impl Device for TouchFirst<'_> {
+    fn app_package(&self) -> &str {
+        self.0.app_package()
+    }
+
+    fn screen_size(&self) -> (u32, u32) {
+        self.0.screen_size()
+    }
+
+    fn observe(&mut self) -> Result<crate::device::Observation, crate::device::DeviceError> {
+        self.0.observe()
+    }
+
+    fn perform(&mut self, action: &Action) -> Result<(), crate::device::DeviceError> {
+        if let Action::TypeText { target, .. } = action {
+            self.0.perform(&Action::Tap {
+                target: target.clone(),
+            })?;
+        }
+        self.0.perform(action)
+    }
+
+    fn restart_app(&mut self) -> Result<(), crate::device::DeviceError> {
+        self.0.restart_app()
+    }
+
+    fn stop_app(&mut self) -> Result<(), crate::device::DeviceError> {
+        self.0.stop_app()
     }
 }
 
@@ -866,9 +996,9 @@ mod tests {
         assert_eq!(from, to);
     }
 
-    /// `UTG.get_reachable_states` iterates a set: every reachable state once, in an
-    /// order that depends on the key (the run seed) and not on the distance, and is
-    /// the same for the same key.
+    /// `UTG.get_reachable_states` iterates a set: every reachable state once, in
+    /// CPython's order under the key (`PYTHONHASHSEED`, the run seed), which is not
+    /// the distance, and the same for the same key.
     #[test]
     fn reachable_states_come_in_a_keyed_set_order() {
         let mut g = GreedyExplorer::new(SearchOrder::Dfs);
@@ -903,6 +1033,154 @@ mod tests {
         );
         g.set_key = 3;
         assert_eq!(g.reachable("a"), orders[3], "same key, same order");
+    }
+
+    /// The state string and view strings are DroidBot's own: the values below are
+    /// what DroidBot's `DeviceState` (honeynet/droidbot at 52aeea4) gives for this dump
+    /// converted by `scripts/droidbot_on_sim.py` with foreground activity
+    /// `com.x/com.x.MainActivity` (an empty attribute is `None`, a text over 50
+    /// characters is `None`, a disabled switch has no `enabled`).
+    #[test]
+    fn state_and_view_strings_are_droidbots_own() {
+        const DUMP: &str = r#"<?xml version="1.0" encoding="UTF-8"?><hierarchy rotation="0"><node index="0" text="" resource-id="" class="android.widget.FrameLayout" package="com.x" content-desc="" checkable="false" checked="false" clickable="false" enabled="true" focusable="false" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,0][1080,1920]"><node index="0" text="Go" resource-id="com.x:id/go" class="android.widget.Button" package="com.x" content-desc="" checkable="false" checked="false" clickable="true" enabled="true" focusable="true" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,0][540,200]" /><node index="1" text="" resource-id="" class="android.widget.EditText" package="com.x" content-desc="Name" checkable="false" checked="false" clickable="true" enabled="true" focusable="true" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,200][1080,400]" /><node index="2" text="A text that is longer than fifty characters, so it counts as None" resource-id="com.x:id/body" class="android.widget.TextView" package="com.x" content-desc="" checkable="false" checked="false" clickable="false" enabled="true" focusable="false" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,400][1080,600]" /><node index="3" text="Wi-Fi" resource-id="com.x:id/wifi" class="android.widget.CheckBox" package="com.x" content-desc="" checkable="true" checked="true" clickable="true" enabled="true" focusable="true" focused="false" scrollable="false" long-clickable="false" password="false" selected="true" bounds="[0,600][1080,800]" /><node index="4" text="Off" resource-id="" class="android.widget.Switch" package="com.x" content-desc="" checkable="true" checked="false" clickable="true" enabled="false" focusable="true" focused="false" scrollable="false" long-clickable="false" password="false" selected="false" bounds="[0,800][1080,1000]" /></node></hierarchy>"#;
+        let screen = Screen::parse(DUMP, "<t>").unwrap();
+        let fg = droidbot_foreground(Some("com.x"), Some("com.x.MainActivity"));
+        assert_eq!(fg.as_deref(), Some("com.x/com.x.MainActivity"));
+        assert_eq!(
+            droidbot_state_key(fg.as_deref(), &screen),
+            "49a2ce6c8c655374c88386a0c396ffe8"
+        );
+        let views: Vec<String> = (0..screen.nodes.len())
+            .map(|i| droidbot_view_str(fg.as_deref(), &screen, i))
+            .collect();
+        assert_eq!(
+            views,
+            [
+                "7f68fc624893ce91e683497358286556",
+                "9bcc1ac9bda3d2e4865ceb5af034ceaa",
+                "ffc0a0d297f169612ad9474987de3242",
+                "61f8c28ab2d04db28f1a11c21f86263e",
+                "8ea8dd8ee2cbf5efe78837f044683c79",
+                "7f667e615e576d3f54355ae7e4387794",
+            ]
+        );
+        // An activity already in DroidBot's form is kept as it is.
+        assert_eq!(
+            droidbot_foreground(Some("com.x"), Some("com.x/.Main")).as_deref(),
+            Some("com.x/.Main")
+        );
+        assert_eq!(droidbot_foreground(Some("com.x"), None), None);
+    }
+
+    fn graph_of(edges: &[(&str, &str)]) -> GreedyExplorer {
+        let mut g = GreedyExplorer::new(SearchOrder::Dfs);
+        for (k, (u, v)) in edges.iter().enumerate() {
+            for s in [u, v] {
+                g.memory.utg.entry(s.to_string()).or_insert(GreedyState {
+                    foreground: true,
+                    ..GreedyState::default()
+                });
+            }
+            g.add_transition(u, &format!("e{k}"), GreedyMove::Input(Action::Back), v);
+        }
+        g
+    }
+
+    /// `nx.shortest_path` is a bidirectional search: of two shortest paths it returns
+    /// the one its reverse fringe meets first (predecessors in the order their edges
+    /// were added), not the one a forward search finds first. The expected paths are
+    /// networkx 3.6's for the same edges added in the same order.
+    #[test]
+    fn navigation_paths_are_networkx_bidirectional_ones() {
+        let g = graph_of(&[
+            ("a", "b"),
+            ("a", "c"),
+            ("c", "d"),
+            ("b", "d"),
+            ("d", "e"),
+            ("b", "e"),
+        ]);
+        let path = |f: &str, t: &str| g.state_path(f, t).unwrap();
+        assert_eq!(
+            path("a", "d"),
+            ["a", "c", "d"],
+            "a forward search gives a, b, d"
+        );
+        assert_eq!(path("a", "e"), ["a", "b", "e"]);
+        assert_eq!(path("c", "e"), ["c", "d", "e"]);
+        assert_eq!(path("a", "a"), ["a"]);
+        assert_eq!(g.state_path("e", "a"), None);
+    }
+
+    /// A navigation target whose only path runs through an edge without events makes
+    /// DroidBot's `__get_nav_target` raise; asked again, it marks the target missed
+    /// when the trace ends with a navigation, and goes on to the next target.
+    #[test]
+    fn a_target_behind_an_emptied_edge_is_missed_after_a_navigation() {
+        for navigating in [true, false] {
+            let mut g = graph_of(&[("cur", "x"), ("x", "y")]);
+            // Empty the edge cur -> x, as a self-loop of its event would.
+            g.memory.utg.get_mut("cur").unwrap().edges[0].1.clear();
+            let untried = |k: &str| InputEvent {
+                action: Action::Back,
+                key: k.to_string(),
+            };
+            g.memory.utg.get_mut("x").unwrap().events = vec![untried("tx")];
+            g.memory.utg.get_mut("y").unwrap().events = vec![untried("ty")];
+            g.memory.push_trace(if navigating {
+                TraceFlag::Navigate
+            } else {
+                TraceFlag::Explore
+            });
+            let mut rng = None;
+            assert_eq!(g.nav_target("cur", &mut rng), None);
+            assert_eq!(
+                g.memory.missed.contains("x"),
+                navigating,
+                "after a navigation: {navigating}"
+            );
+        }
+    }
+
+    /// DroidBot's `SetTextEvent.send` touches the view and then sets the text: two
+    /// device actions for one event.
+    #[test]
+    fn a_set_text_event_touches_its_view_first() {
+        struct Recorder(Vec<Action>);
+        impl Device for Recorder {
+            fn app_package(&self) -> &'static str {
+                "com.x"
+            }
+            fn screen_size(&self) -> (u32, u32) {
+                (1080, 1920)
+            }
+            fn observe(
+                &mut self,
+            ) -> Result<crate::device::Observation, crate::device::DeviceError> {
+                Err(crate::device::DeviceError::Fatal(
+                    "not observed here".into(),
+                ))
+            }
+            fn perform(&mut self, action: &Action) -> Result<(), crate::device::DeviceError> {
+                self.0.push(action.clone());
+                Ok(())
+            }
+            fn restart_app(&mut self) -> Result<(), crate::device::DeviceError> {
+                Ok(())
+            }
+        }
+        let screen = Screen::parse(XML, "<t>").unwrap();
+        let target = Target::of(&screen, &screen.nodes[2]);
+        let typed = Action::TypeText {
+            target: target.clone(),
+            text: "Hello World".into(),
+        };
+        let mut rec = Recorder(Vec::new());
+        TouchFirst(&mut rec).perform(&typed).unwrap();
+        assert_eq!(rec.0, [Action::Tap { target }, typed]);
+        TouchFirst(&mut rec).perform(&Action::Back).unwrap();
+        assert_eq!(rec.0.len(), 3, "other actions pass through alone");
+        assert_eq!(rec.0[2], Action::Back);
     }
 
     #[test]

@@ -447,6 +447,8 @@ pub struct Session {
     current: Option<Screen>,
     /// Foreground activity of the last good dump.
     activity: Option<String>,
+    /// Foreground package the device reported at the last good dump.
+    focused_package: Option<String>,
     /// Whether the app had an activity in the foreground task at the last dump.
     app_in_task: Option<bool>,
     /// Raw XML of the last good dump, to catch stale dumps.
@@ -521,6 +523,7 @@ impl Session {
             dedup,
             current: None,
             activity: None,
+            focused_package: None,
             app_in_task: None,
             last_xml: String::new(),
             rechecks: 0,
@@ -557,6 +560,7 @@ impl Session {
             dedup,
             current: None,
             activity: None,
+            focused_package: None,
             app_in_task: None,
             last_xml: String::new(),
             rechecks: 0,
@@ -601,6 +605,11 @@ impl Session {
     /// Foreground activity of the last good dump, when the device reported one.
     pub fn current_activity(&self) -> Option<&str> {
         self.activity.as_deref()
+    }
+
+    /// Foreground package the device reported at the last good dump, when it did.
+    pub fn current_package(&self) -> Option<&str> {
+        self.focused_package.as_deref()
     }
 
     /// Whether the app under test had an activity in the foreground task at the last
@@ -806,6 +815,7 @@ impl Session {
         let parsed = Screen::parse(&obs.xml, "<device dump>").ok();
         self.last_xml = obs.xml;
         self.activity.clone_from(&obs.activity);
+        self.focused_package.clone_from(&obs.package);
         self.app_in_task = obs.app_in_task;
         // The dump's own package first: a system dialog over the app (an ANR) is
         // drawn by `android` while the focused package may still be the app's.
