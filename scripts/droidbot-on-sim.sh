@@ -137,7 +137,7 @@ done
 python3 - "$ROWS" <<'PY'
 import csv, sys, statistics
 rows = list(csv.DictReader(open(sys.argv[1]), delimiter="\t"))
-last = list(rows[0].keys())[-1]
+last = [k for k in rows[0] if k != "agree"][-1]
 print(f"truth screens after {last} events (mean, min) over {len({(r['app'], r['seed']) for r in rows})} app-seed runs:")
 for pol in ("dfs", "bfs"):
     for who in ("droidbot", "sage"):
