@@ -627,6 +627,90 @@ fn churn_of_real_droidbot_runs() {
     }
 }
 
+/// The baselines' state and view strings are DroidBot's own on real runs: for every
+/// state DroidBot stored in ../shared/fixtures/droidbot (skipped when absent), the
+/// state string computed from its views and foreground activity is the `state_str`
+/// DroidBot wrote beside them, and each view's `view_str` is the one DroidBot wrote.
+/// States whose `state_str` is not the md5 of DroidBot's own stored signatures come
+/// from a modified DroidBot (the QQ Music runs) and are only counted.
+#[test]
+fn state_strings_are_those_droidbot_stored_on_real_runs() {
+    let Some(root) = droidbot_fixtures() else {
+        return;
+    };
+    let mut files = Vec::new();
+    let mut stack = vec![root.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.parent().is_some_and(|q| q.ends_with("states"))
+                && p.extension().is_some_and(|x| x == "json")
+            {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    let (mut states, mut views, mut modified) = (0usize, 0usize, 0usize);
+    for f in &files {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+        let (Some(want), Some(list)) = (v["state_str"].as_str(), v["views"].as_array()) else {
+            continue;
+        };
+        let origin = f.display().to_string();
+        let screen = sage_graph::screen_from_views(list, &origin).unwrap();
+        let activity = v["foreground_activity"].as_str();
+        // Stock DroidBot: `state_str` = md5(activity + "{" + sorted signatures + "}").
+        let stored: std::collections::BTreeSet<&str> = list
+            .iter()
+            .filter_map(|w| w["signature"].as_str())
+            .collect();
+        let raw = format!(
+            "{}{{{}}}",
+            activity.unwrap_or("None"),
+            stored.into_iter().collect::<Vec<_>>().join(",")
+        );
+        let stock = {
+            use md5::{Digest, Md5};
+            let d = Md5::digest(raw.as_bytes());
+            d.iter().fold(String::new(), |mut o, b| {
+                use std::fmt::Write as _;
+                let _ = write!(o, "{b:02x}");
+                o
+            })
+        };
+        if stock != want {
+            modified += 1;
+            continue;
+        }
+        assert_eq!(
+            sage_explore::droidbot_state_key(activity, &screen),
+            want,
+            "{origin}"
+        );
+        states += 1;
+        // The screen keeps DroidBot's pre-order, so node i is the view of temp_id i.
+        for (i, view) in list.iter().enumerate() {
+            if let Some(want) = view["view_str"].as_str() {
+                assert_eq!(
+                    sage_explore::droidbot_view_str(activity, &screen, i),
+                    want,
+                    "{origin}: view {i}"
+                );
+                views += 1;
+            }
+        }
+    }
+    println!(
+        "{states} states and {views} views of {} files; {modified} from a modified DroidBot",
+        files.len()
+    );
+    assert!(states >= 20, "{states} states");
+}
+
 /// The oracle reads the simulator's model: it reaches at least as many truth screens
 /// as any policy, runs to its budget on the simulator, and refuses other devices.
 #[test]
