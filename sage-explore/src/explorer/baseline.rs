@@ -111,7 +111,7 @@ pub fn droidbot_state_key(activity: Option<&str>, screen: &Screen) -> String {
 }
 
 /// The md5 hex digest DroidBot's `hashlib.md5(...).hexdigest()` gives.
-fn md5_hex(s: &str) -> String {
+pub(crate) fn md5_hex(s: &str) -> String {
     use md5::{Digest, Md5};
     let mut out = String::with_capacity(32);
     for b in Md5::digest(s.as_bytes()) {

@@ -138,17 +138,7 @@ fn insert(table: &mut [usize], hash: u64, item: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use md5::{Digest, Md5};
-
-    fn md5_hex(s: &str) -> String {
-        use std::fmt::Write as _;
-        Md5::digest(s.as_bytes())
-            .iter()
-            .fold(String::new(), |mut out, b| {
-                let _ = write!(out, "{b:02x}");
-                out
-            })
-    }
+    use crate::explorer::baseline::md5_hex;
 
     // Printed by CPython 3.11.7:
     //   PYTHONHASHSEED=S python3 -c "import hashlib; print(hash('abc'),
