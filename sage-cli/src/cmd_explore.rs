@@ -115,7 +115,9 @@ struct RunArgs {
     /// Step budget (with --resume: the new total).
     #[arg(long, value_name = "N")]
     steps: Option<u64>,
-    /// Run seed (policy randomness and the simulated device).
+    /// Run seed (policy randomness and the simulated device). For dfs-greedy and
+    /// bfs-greedy it is also DroidBot's PYTHONHASHSEED (modulo 2^32): the run is the one
+    /// DroidBot makes under PYTHONHASHSEED=S.
     #[arg(long, value_name = "S")]
     seed: Option<u64>,
     /// Output folder.
