@@ -373,6 +373,21 @@ pub struct GreedyMemory {
 }
 
 impl GreedyMemory {
+    /// Rebuilds [`GreedyMemory::preds`] from the edges when a checkpoint written before
+    /// it existed left it empty: every edge's source under its target, the sources in
+    /// state order (the order their edges were added is not recorded there), so
+    /// navigation finds paths again after such a resume.
+    pub fn restore_preds(&mut self) {
+        if !self.preds.is_empty() {
+            return;
+        }
+        for (from, st) in &self.utg {
+            for (to, _) in &st.edges {
+                self.preds.entry(to.clone()).or_default().push(from.clone());
+            }
+        }
+    }
+
     fn trace_ends(&self, flags: &[TraceFlag]) -> bool {
         self.trace.ends_with(flags)
     }
@@ -1181,6 +1196,20 @@ mod tests {
         TouchFirst(&mut rec).perform(&Action::Back).unwrap();
         assert_eq!(rec.0.len(), 3, "other actions pass through alone");
         assert_eq!(rec.0[2], Action::Back);
+    }
+
+    /// A memory from a checkpoint without predecessors gets them back from its edges,
+    /// and the bidirectional search finds its paths again.
+    #[test]
+    fn predecessors_are_rebuilt_for_an_older_checkpoint() {
+        // The forward fringe outgrows the reverse one, so the search walks backwards.
+        let mut g = graph_of(&[("a", "b"), ("a", "c"), ("b", "d"), ("c", "e"), ("d", "f")]);
+        let want = g.memory.preds.clone();
+        g.memory.preds.clear();
+        assert_eq!(g.state_path("a", "f"), None, "no predecessors, no path");
+        g.memory.restore_preds();
+        assert_eq!(g.memory.preds, want);
+        assert_eq!(g.state_path("a", "f").unwrap(), ["a", "b", "d", "f"]);
     }
 
     #[test]

@@ -259,6 +259,7 @@ impl Explorer {
                 }
                 .keyed(cp.seed);
                 g.memory = memory.clone();
+                g.memory.restore_preds();
                 // The device restarts on resume: the last event's landing is unknown.
                 g.memory.last = None;
                 Driver::Greedy(g)
