@@ -37,10 +37,10 @@ pub use explorer::{
     RecoveryMoves, RegionAnnotator, RegionMap, RunConfig, RunParts, RunStats, SageExplorer,
     SageState, SearchOrder, Session, SessionState, SimRunReport, SimRunSettings, StepPurpose,
     StepsByPurpose, TraceFlag, TruthLog, TruthTap, control_key, curve_csv, dedup_quality,
-    droidbot_events, droidbot_foreground, droidbot_inputs, droidbot_run_churn, droidbot_run_reach,
-    droidbot_state_key, droidbot_view_str, events_jsonl, explore_sim, explore_sim_in_memory,
-    explore_sim_with, false_merges, files, load_run, normalised_bounds, recorded_settings,
-    sage_candidates, save_run, semantic_signature, stopped, write_atomic,
+    droidbot_events, droidbot_foreground, droidbot_inputs, droidbot_md5, droidbot_run_churn,
+    droidbot_run_reach, droidbot_state_key, droidbot_view_str, events_jsonl, explore_sim,
+    explore_sim_in_memory, explore_sim_with, false_merges, files, load_run, normalised_bounds,
+    recorded_settings, sage_candidates, save_run, semantic_signature, stopped, write_atomic,
 };
 pub use explorer::{
     InputsSource, InputsSummary, ItemInputs, ScreenInputs, collect_inputs, screen_inputs,

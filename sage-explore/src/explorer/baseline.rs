@@ -66,11 +66,13 @@ pub enum SearchOrder {
 
 /// `DeviceState.__get_view_signature`: `[class]C[resource_id]R[text]T[enabled,checked,
 /// selected]`, a text longer than 50 characters counting as `None`.
-fn view_signature<'a>(n: &'a sage_graph::Node) -> String {
-    let f = &n.flags;
+fn view_signature(n: &sage_graph::Node) -> String {
     // DroidBot's view dicts hold `None` for an attribute the dump leaves empty, and
     // `__safe_dict_get` turns it into the string "None".
-    let or_none = |v: &'a str| if v.is_empty() { "None" } else { v };
+    fn or_none(v: &str) -> &str {
+        if v.is_empty() { "None" } else { v }
+    }
+    let f = &n.flags;
     let text = if n.text.chars().count() > 50 {
         "None"
     } else {
@@ -107,11 +109,13 @@ pub fn droidbot_state_key(activity: Option<&str>, screen: &Screen) -> String {
         s.push_str(sig);
     }
     s.push('}');
-    md5_hex(&s)
+    droidbot_md5(&s)
 }
 
-/// The md5 hex digest DroidBot's `hashlib.md5(...).hexdigest()` gives.
-pub(crate) fn md5_hex(s: &str) -> String {
+/// The md5 hex digest of `s`, as DroidBot's `hashlib.md5(s.encode()).hexdigest()`
+/// gives it: how DroidBot turns its raw state and view strings into `state_str` and
+/// `view_str`.
+pub fn droidbot_md5(s: &str) -> String {
     use md5::{Digest, Md5};
     let mut out = String::with_capacity(32);
     for b in Md5::digest(s.as_bytes()) {
@@ -164,7 +168,7 @@ pub fn droidbot_view_str(activity: Option<&str>, screen: &Screen, i: usize) -> S
         parents.join("//"),
         children.join("||")
     );
-    md5_hex(&s)
+    droidbot_md5(&s)
 }
 
 /// One possible input event of a state.
@@ -562,15 +566,14 @@ impl GreedyExplorer {
     /// # Complexity
     /// O(V + E).
     fn state_path(&self, from: &str, to: &str) -> Option<Vec<String>> {
-        let no_edges: Vec<String> = Vec::new();
-        let succ_of = |v: &str| -> Vec<&String> {
+        let succ_of = |v: &str| {
             self.memory
                 .utg
                 .get(v)
-                .map(|st| st.edges.iter().map(|(t, _)| t).collect())
-                .unwrap_or_default()
+                .into_iter()
+                .flat_map(|st| st.edges.iter().map(|(t, _)| t))
         };
-        let pred_of = |v: &str| self.memory.preds.get(v).unwrap_or(&no_edges);
+        let pred_of = |v: &str| self.memory.preds.get(v).into_iter().flatten();
         if from == to {
             return Some(vec![from.to_string()]);
         }

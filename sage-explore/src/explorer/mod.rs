@@ -26,8 +26,8 @@ use std::str::FromStr;
 pub use crate::error::{ExploreError, ExploreResult};
 pub use baseline::{
     GreedyExplorer, GreedyMemory, GreedyMove, GreedyState, InputEvent, RandomExplorer, SearchOrder,
-    TraceFlag, droidbot_events, droidbot_foreground, droidbot_inputs, droidbot_state_key,
-    droidbot_view_str,
+    TraceFlag, droidbot_events, droidbot_foreground, droidbot_inputs, droidbot_md5,
+    droidbot_state_key, droidbot_view_str,
 };
 pub use candidate::{
     Candidate, control_key, normalised_bounds, sage_candidates, semantic_signature,

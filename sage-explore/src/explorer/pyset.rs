@@ -138,7 +138,7 @@ fn insert(table: &mut [usize], hash: u64, item: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::explorer::baseline::md5_hex;
+    use crate::explorer::baseline::droidbot_md5 as md5_hex;
 
     // Printed by CPython 3.11.7:
     //   PYTHONHASHSEED=S python3 -c "import hashlib; print(hash('abc'),

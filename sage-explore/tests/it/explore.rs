@@ -673,16 +673,7 @@ fn state_strings_are_those_droidbot_stored_on_real_runs() {
             activity.unwrap_or("None"),
             stored.into_iter().collect::<Vec<_>>().join(",")
         );
-        let stock = {
-            use md5::{Digest, Md5};
-            let d = Md5::digest(raw.as_bytes());
-            d.iter().fold(String::new(), |mut o, b| {
-                use std::fmt::Write as _;
-                let _ = write!(o, "{b:02x}");
-                o
-            })
-        };
-        if stock != want {
+        if sage_explore::droidbot_md5(&raw) != want {
             modified += 1;
             continue;
         }
